@@ -1,0 +1,12 @@
+"""exojax: differentiable human-in-the-loop exoskeleton simulation (JAX + MuJoCo)."""
+import os
+
+import jax
+
+# Biomechanics cross-checks against MuJoCo C need double precision.
+jax.config.update("jax_enable_x64", True)
+_cache = os.environ.get("EXOJAX_JAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "exojax", "jax"))
+jax.config.update("jax_compilation_cache_dir", _cache)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+__version__ = "0.1.0"
