@@ -1,0 +1,96 @@
+"""Validation of the human pipeline on measured running data (Hamner & Delp 2013, subject19, 4 m/s)."""
+import numpy as np
+import pytest
+
+from conftest import SUBJECT19, needs_shared
+
+pytestmark = [needs_shared, pytest.mark.shared]
+
+LEG_CHECKS = ("hip_flexion", "hip_adduction", "knee_angle", "ankle_angle")
+
+
+@pytest.fixture(scope="module")
+def subject():
+    import warnings
+    from exojax.pipeline import prepare
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return prepare(SUBJECT19 / "IK" / "run400_ik.mot", SUBJECT19 / "ID" / "run400_grf.mot",
+                       None, SUBJECT19 / "Models" / "final.osim", dt=0.004)
+
+
+@pytest.fixture(scope="module")
+def reference_id(subject):
+    from exojax.io.opensim import read_table
+    return read_table(SUBJECT19 / "ID" / "run400_id.sto")
+
+
+def _torques(subject, use_measured):
+    from exojax.metrics import osim_torques
+    from exojax.pipeline import human_loads
+    _, tau = human_loads(subject, use_measured=use_measured)
+    return osim_torques(subject.human, tau)
+
+
+def _compare(subject, ref, use_measured):
+    """(r, peak ratio) per coordinate over each leg's measured stance phase."""
+    T = _torques(subject, use_measured)
+    t = subject.track.time
+    out = {}
+    for side in ("r", "l"):
+        stance = subject.measured.force[side][:, 2] > 20.0
+        for c in LEG_CHECKS:
+            name = f"{c}_{side}"
+            ours = T[stance, subject.human.coords.index(name)]
+            theirs = np.interp(t, ref.time, ref.column(f"{name}_moment"))[stance]
+            out[name] = (np.corrcoef(ours, theirs)[0, 1], np.abs(ours).max() / np.abs(theirs).max())
+    return out
+
+
+def test_subject_model_mass(subject):
+    assert subject.human.mass == pytest.approx(66.2427, abs=1e-3)
+    assert subject.human.model.body_mass.sum() == pytest.approx(subject.human.mass, rel=1e-9)
+
+
+def test_gait_cycle_from_grf(subject):
+    t0, t1 = subject.motion.cycle
+    assert 0.6 < t1 - t0 < 0.8
+    # left foot is loaded right after the cycle start, and the right foot mid-cycle
+    assert subject.measured.force["l"][1, 2] > 50.0
+
+
+def test_predicted_grf_matches_force_plates(subject):
+    from exojax.metrics import grf_validation
+    from exojax.pipeline import human_loads
+    grf, _ = human_loads(subject)
+    meas = np.stack([subject.measured.force[s] for s in ("r", "l")], axis=1)
+    v = grf_validation(grf.force, meas, subject.body_weight)
+    assert v["vertical"]["r"] >= 0.99
+    assert v["vertical"]["rmse_bw"] <= 0.10
+    assert abs(v["vertical"]["peak_error_pct"]) <= 5.0
+    assert v["fore_aft"]["r"] >= 0.95
+    assert v["fore_aft"]["rmse_bw"] <= 0.10
+    assert v["lateral"]["rmse_bw"] <= 0.08
+
+
+def test_flight_residual_is_reported(subject):
+    from exojax.pipeline import human_loads
+    grf, _ = human_loads(subject)
+    flight = subject.contact.sum(1) == 0
+    assert flight.any()
+    res = np.asarray(grf.residual)
+    # in flight nothing is supplied: the residual is exactly what the motion requires
+    np.testing.assert_allclose(res[flight], subject.track.wrench[flight], rtol=0, atol=1e-9)
+    assert np.abs(res[flight, :3]).max() < 0.1 * subject.body_weight
+
+
+def test_inverse_dynamics_with_measured_grf(subject, reference_id):
+    for name, (r, ratio) in _compare(subject, reference_id, True).items():
+        assert r >= 0.9, (name, r)
+        assert 0.8 <= ratio <= 1.2, (name, ratio)
+
+
+def test_inverse_dynamics_with_predicted_grf(subject, reference_id):
+    for name, (r, ratio) in _compare(subject, reference_id, False).items():
+        assert r >= (0.9 if name.startswith("knee") else 0.8), (name, r)
+        assert 0.75 <= ratio <= 1.25, (name, ratio)
