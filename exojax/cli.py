@@ -25,6 +25,8 @@ def _parser():
     r.add_argument("--out", type=Path, default=Path("results"), help="output directory")
     r.add_argument("--cutoff", type=float, default=12.0, help="low-pass cutoff for kinematics and GRF (Hz)")
     r.add_argument("--dt", type=float, default=0.001, help="simulation step (s)")
+    r.add_argument("--no-force-velocity", action="store_true",
+                   help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
     return p
 
 
@@ -36,7 +38,7 @@ def run(args):
     from exojax import report
     from exojax.io.outputs import OutputDir, write_json
     from exojax.metrics import grf_validation
-    from exojax.pipeline import prepare, progress, run_noexo
+    from exojax.pipeline import cycle_part, human_loads, prepare, progress, run_noexo
 
     cases = args.case or list(CASES)
     for c in cases:
@@ -51,20 +53,20 @@ def run(args):
     results = {}
     for c in cases:
         progress(f"case {c}: GRF, inverse dynamics, static optimization")
-        results[c] = run_noexo(subject, use_measured=args.use_measured_grf)
+        results[c] = run_noexo(subject, args.use_measured_grf, not args.no_force_velocity)
     summary = {
         "subject": {"mass_kg": subject.human.mass, "model": subject.human.source},
         "motion": {"source": subject.motion.source, "gait_cycle_s": list(subject.motion.cycle),
                    "dt_s": args.dt, "cutoff_hz": args.cutoff,
                    "grf": "measured" if args.use_measured_grf else "predicted"},
-        "cases": {c: report.case_summary(subject.human, r) for c, r in results.items()},
+        "static_optimization": {"weight": 100.0, "force_velocity": not args.no_force_velocity,
+                                "coordinates": [subject.human.coords[i - 6] for i in subject.so_coords]},
+        "cases": {c: report.case_summary(subject, r) for c, r in results.items()},
     }
     if subject.measured is not None:
-        from exojax.pipeline import human_loads
-        import numpy as np
-        pred, _ = human_loads(subject)
-        meas = np.stack([subject.measured.force[s] for s in ("r", "l")], axis=1)
-        summary["validation"] = {"grf": grf_validation(pred.force, meas, subject.body_weight)}
+        pred, _ = cycle_part(subject, human_loads(subject))
+        summary["validation"] = {"grf": grf_validation(pred.force, subject.measured_force(),
+                                                       subject.body_weight)}
     progress(f"writing {args.out}")
     with OutputDir(args.out) as tmp:
         for c, r in results.items():

@@ -7,6 +7,13 @@ speeds", J Biomech 46(4):780-787, subject 19, trial run400 (4.0 m/s), as reproce
 (Werling et al. 2023, stanfordnmbl/addbiomechanics-paper). t = 0 is a left foot strike. Coordinate
 names and signs follow the source (Rajagopal-style; knee flexion is negative). pelvis_tx is expressed
 overground: the periodic lab-frame motion plus belt speed * t, starting at 0.
+
+The fit low-passes the IK at 12 Hz (as the pipeline does), averages the left-strike cycles on a
+normalised phase grid, makes the average exactly periodic (its end mismatch in value and slope is
+removed as a linear trend plus a uniform acceleration offset, not left as a kink at the strike) and
+keeps its first ``order`` Fourier harmonics. So the series is smooth through t = 0 and its second
+derivatives follow the measured, filtered ones: the whole-body force the motion requires stays
+within what the measured trial needs (fore-aft <= 0.36 body weights, lateral <= 0.12).
 """
 import functools
 import json

@@ -21,6 +21,11 @@ ID_DISABLE = (mujoco.mjtDisableBit.mjDSBL_CONSTRAINT | mujoco.mjtDisableBit.mjDS
               | mujoco.mjtDisableBit.mjDSBL_LIMIT)
 
 
+# bodies that take external loads: feet (GRF), root (load support), thighs and shanks (straps)
+LOAD_BODIES = ("calcn_r", "calcn_l", "Full Body", "femur_r", "femur_l", "tibia_r", "tibia_l")
+FEET = slice(0, 2)
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass
 class HumanTrack:
@@ -31,19 +36,35 @@ class HumanTrack:
     P: np.ndarray             # (T, n, nv) projection onto independent coordinates
     tau_free: np.ndarray      # (T, n) inverse-dynamics forces with no external load
     wrench: np.ndarray        # (T, 6) external wrench the motion needs: world F, moment about origin
-    foot_pos: np.ndarray      # (T, 2, 3) calcn origins (r, l), world
-    foot_jacp: np.ndarray     # (T, 2, 3, n) projected translational Jacobians at calcn origins
-    foot_jacr: np.ndarray     # (T, 2, 3, n) projected rotational Jacobians
+    body_pos: np.ndarray      # (T, K, 3) origins of LOAD_BODIES, world
+    body_vel: np.ndarray      # (T, K, 6) their angular and linear (origin) velocities, world
+    body_jacp: np.ndarray     # (T, K, 3, n) projected translational Jacobians at the origins
+    body_jacr: np.ndarray     # (T, K, 3, n) projected rotational Jacobians
     foot_low: np.ndarray      # (T, 2) lowest contact-geom height (world z)
     foot_x: np.ndarray        # (T, 2) forward position of the foot's lowest point
     moment_arm: np.ndarray    # (T, n, M) muscle moment arms (tension positive), -dL/dq
     muscle_length: np.ndarray  # (T, M)
     muscle_velocity: np.ndarray  # (T, M)
     fmax: np.ndarray          # (T, M) active capacity F0*FL(l)*FV(v), rigid tendon
+    fmax_isometric: np.ndarray  # (T, M) F0*FL(l), the capacity without the force-velocity effect
     fpassive: np.ndarray      # (T, M) passive force F0*FP(l)
     xpos: np.ndarray          # (T, nbody, 3)
     xmat: np.ndarray          # (T, nbody, 3, 3)
     com: np.ndarray           # (T, 3) whole-body centre of mass
+    shank_inertial: np.ndarray  # (T, 2, 3) sum m (a - g) over each shank+foot subtree (r, l)
+    shank_muscle_dir: np.ndarray  # (T, 2, M, 3) force per newton of tension on each shank subtree
+
+    @property
+    def foot_pos(self):
+        return self.body_pos[:, FEET]
+
+    @property
+    def foot_jacp(self):
+        return self.body_jacp[:, FEET]
+
+    @property
+    def foot_jacr(self):
+        return self.body_jacr[:, FEET]
 
 
 def _lowest_point(m, d, geoms):
@@ -75,12 +96,15 @@ def build_track(human, time, q, qd, qdd):
     m.opt.disableflags = saved | ID_DISABLE
     qpos, qvel, qacc = to_mujoco(human, q, qd, qdd)
     P = projection(human, qpos)
-    T, nv, nu, nb = len(time), m.nv, m.nu, m.nbody
+    T, nv, nu, nb, K = len(time), m.nv, m.nu, m.nbody, len(LOAD_BODIES)
     out = {k: np.zeros(s) for k, s in dict(
-        qfrc=(T, nv), wrench=(T, 6), foot_pos=(T, 2, 3), jacp=(T, 2, 3, nv), jacr=(T, 2, 3, nv),
-        foot_low=(T, 2), foot_x=(T, 2), moment=(T, nu, nv), length=(T, nu), vel=(T, nu),
-        fmax=(T, nu), fp=(T, nu), xpos=(T, nb, 3), xmat=(T, nb, 3, 3), com=(T, 3)).items()}
-    feet = [human.body(f"calcn_{s}") for s in SIDES]
+        qfrc=(T, nv), wrench=(T, 6), pos=(T, K, 3), vel=(T, K, 6), jacp=(T, K, 3, nv),
+        jacr=(T, K, 3, nv), shank=(T, 2, 3), mdir=(T, 2, nu, 3),
+        foot_low=(T, 2), foot_x=(T, 2), moment=(T, nu, nv), length=(T, nu), mvel=(T, nu),
+        fmax=(T, nu), fiso=(T, nu), fp=(T, nu), xpos=(T, nb, 3), xmat=(T, nb, 3, 3), com=(T, 3)).items()}
+    loads = [human.body(b) for b in LOAD_BODIES]
+    feet = loads[FEET]
+    shanks = [_subtree(m, human.body(f"tibia_{s}")) for s in SIDES]
     root = human.body("Full Body")
     moment = np.zeros((nu, nv))
     try:
@@ -92,14 +116,22 @@ def build_track(human, time, q, qd, qdd):
             F = qf[:3].copy()
             tau_root = d.xmat[root].reshape(3, 3) @ qf[3:6]
             out["wrench"][t] = np.concatenate([F, tau_root + np.cross(d.xpos[root], F)])
-            for k, (b, s) in enumerate(zip(feet, SIDES)):
-                out["foot_pos"][t, k] = d.xpos[b]
+            for k, b in enumerate(loads):
+                out["pos"][t, k] = d.xpos[b]
                 mujoco.mj_jacBody(m, d, out["jacp"][t, k], out["jacr"][t, k], b)
+                out["vel"][t, k] = np.concatenate([out["jacr"][t, k] @ d.qvel, out["jacp"][t, k] @ d.qvel])
+            for k, s in enumerate(SIDES):
                 out["foot_low"][t, k], out["foot_x"][t, k] = _lowest_point(m, d, human.foot_geoms[s])
+            mujoco.mj_rnePostConstraint(m, d)
+            acc = np.zeros(6)
+            for k, bodies in enumerate(shanks):
+                for b in bodies:   # object acceleration includes -gravity: m (a - g)
+                    mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_BODY, b, acc, 0)
+                    out["shank"][t, k] += m.body_mass[b] * acc[3:]
             mujoco.mju_sparse2dense(moment, d.actuator_moment, d.moment_rownnz, d.moment_rowadr,
                                     d.moment_colind)
             out["moment"][t] = moment
-            out["length"][t], out["vel"][t] = d.actuator_length, d.actuator_velocity
+            out["length"][t], out["mvel"][t] = d.actuator_length, d.actuator_velocity
             d.act[:] = 0.0
             mujoco.mj_fwdActuation(m, d)
             bias = d.actuator_force.copy()
@@ -107,16 +139,55 @@ def build_track(human, time, q, qd, qdd):
             mujoco.mj_fwdActuation(m, d)
             out["fp"][t] = -bias
             out["fmax"][t] = -(d.actuator_force - bias)
+            d.actuator_velocity[:] = 0.0
+            mujoco.mj_fwdActuation(m, d)
+            out["fiso"][t] = -(d.actuator_force - bias)
             out["xpos"][t], out["xmat"][t] = d.xpos, d.xmat.reshape(nb, 3, 3)
             out["com"][t] = d.subtree_com[0]
+            for k, s in enumerate(SIDES):
+                out["mdir"][t, k] = _subtree_pull(m, d, human.body(f"tibia_{s}"))
     finally:
         m.opt.disableflags = saved
     proj = lambda J: np.einsum("tnv,tkiv->tkin", P, J)  # noqa: E731
     return HumanTrack(
         time=np.asarray(time, float), qpos=qpos, qvel=qvel, qacc=qacc, P=P,
         tau_free=np.einsum("tnv,tv->tn", P, out["qfrc"]), wrench=out["wrench"],
-        foot_pos=out["foot_pos"], foot_jacp=proj(out["jacp"]), foot_jacr=proj(out["jacr"]),
+        body_pos=out["pos"], body_vel=out["vel"], body_jacp=proj(out["jacp"]),
+        body_jacr=proj(out["jacr"]),
         foot_low=out["foot_low"], foot_x=out["foot_x"],
         moment_arm=-np.einsum("tnv,tmv->tnm", P, out["moment"]),
-        muscle_length=out["length"], muscle_velocity=out["vel"], fmax=out["fmax"],
-        fpassive=out["fp"], xpos=out["xpos"], xmat=out["xmat"], com=out["com"])
+        muscle_length=out["length"], muscle_velocity=out["mvel"], fmax=out["fmax"], fmax_isometric=out["fiso"],
+        fpassive=out["fp"], xpos=out["xpos"], xmat=out["xmat"], com=out["com"],
+        shank_inertial=out["shank"], shank_muscle_dir=out["mdir"])
+
+
+def _subtree(m, root):
+    out = [root]
+    for b in range(root + 1, m.nbody):
+        if m.body_parentid[b] in out:
+            out.append(b)
+    return out
+
+
+def _subtree_pull(m, d, body, h=1e-6):
+    """(M, 3) force each muscle exerts per newton of tension on the subtree of ``body``:
+    -dL/d(rigid translation of the subtree), by central differences of the path lengths."""
+    R_parent = d.xmat[m.body_parentid[body]].reshape(3, 3)
+    pos0 = m.body_pos[body].copy()
+    grad = np.zeros((m.nu, 3))
+    scratch = mujoco.MjData(m)
+    scratch.qpos[:] = d.qpos
+    try:
+        for i in range(3):
+            lens = []
+            for sgn in (1.0, -1.0):
+                m.body_pos[body] = pos0 + sgn * h * R_parent[i]   # world direction i, in the parent frame
+                mujoco.mj_kinematics(m, scratch)
+                mujoco.mj_comPos(m, scratch)
+                mujoco.mj_tendon(m, scratch)
+                mujoco.mj_transmission(m, scratch)
+                lens.append(scratch.actuator_length.copy())
+            grad[:, i] = (lens[0] - lens[1]) / (2 * h)
+    finally:
+        m.body_pos[body] = pos0
+    return -grad

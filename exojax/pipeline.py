@@ -32,6 +32,23 @@ class Subject:
     contact: np.ndarray   # (T, 2) foot contact (r, l)
     ground_z: float
     measured: object      # measured GroundForces (world frame) on track times, or None
+    so_coords: np.ndarray  # independent-coordinate indices solved by static optimization
+    n_lead: int = 0        # frames before the reported gait cycle
+
+    @property
+    def cycle(self):
+        """Slice of the track's frames that is the reported gait cycle."""
+        return slice(self.n_lead, None)
+
+    @property
+    def cycle_time(self):
+        return self.track.time[self.cycle]
+
+    def measured_force(self):
+        """(T_cycle, 2, 3) measured GRF (world) over the reported cycle, or None."""
+        if self.measured is None:
+            return None
+        return np.stack([self.measured.force[s] for s in SIDES], axis=1)[self.cycle]
 
     @property
     def body_weight(self):
@@ -43,8 +60,12 @@ def _strikes_from_contact(t, c_left):
     return t[rise]
 
 
-def find_cycle(human, table, cutoff_hz, grf=None):
-    """(start, end) of the first complete left-strike-to-left-strike cycle."""
+EDGE_S = 0.1   # filter edge effects: no simulation this close to the ends of the motion
+
+
+def find_cycle(human, table, cutoff_hz, grf=None, lead_in=0.0):
+    """(start, end) of a complete left-strike-to-left-strike cycle: the first one that starts at
+    least ``lead_in`` s into the motion, else the last one."""
     if grf is not None:
         from exojax.signal import foot_strikes_from_grf
         strikes = foot_strikes_from_grf(grf.time, grf.force["l"][:, 1])
@@ -56,29 +77,40 @@ def find_cycle(human, table, cutoff_hz, grf=None):
         c = detect_contact(tr.wrench[:, 2], tr.foot_low, human.mass * 9.81)
         strikes = _strikes_from_contact(t, c[:, 1])
         src = table.path
+    t0, t1 = table.time[0] + EDGE_S, table.time[-1] - EDGE_S
+    strikes = np.asarray([s for s in strikes if t0 <= s <= t1])
     if len(strikes) < 2:
         raise InputError(src, f"no complete gait cycle (need 2 left foot strikes, found {len(strikes)})")
-    return float(strikes[0]), float(strikes[1])
+    late = np.nonzero(strikes[:-1] >= t0 + lead_in)[0]
+    k = late[0] if len(late) else len(strikes) - 2
+    return float(strikes[k]), float(strikes[k + 1])
 
 
-def prepare(motion_path=None, grf_path=None, mass=None, model_path=None, cutoff_hz=12.0, dt=0.001):
-    """Load everything that depends only on the human motion (the expensive part, done once)."""
+def prepare(motion_path=None, grf_path=None, mass=None, model_path=None, cutoff_hz=12.0, dt=0.001,
+            lead_in=0.0):
+    """Load everything that depends only on the human motion (the expensive part, done once).
+
+    The track starts up to ``lead_in`` s before the reported gait cycle (exo start-up transient).
+    """
     from exojax.io.opensim import read_grf, read_motion
     if dt <= 0 or dt > 0.02:
         raise InputError("--dt", f"time step must be in (0, 0.02] s, got {dt}")
     if motion_path is None:
         from exojax.default_motion import DEFAULT_MASS_KG, default_motion
-        table = default_motion(n_cycles=3)
+        table = default_motion(n_cycles=4)
         mass = DEFAULT_MASS_KG if mass is None and model_path is None else mass
     else:
         table = read_motion(motion_path)
     grf = read_grf(grf_path) if grf_path is not None else None
     progress("building the human model")
     human = load_human(mass=mass, model_path=model_path)
-    cycle = find_cycle(human, table, cutoff_hz, grf)
+    cycle = find_cycle(human, table, cutoff_hz, grf, lead_in)
     motion = build_motion(table, cycle, cutoff_hz, grf)
-    t = motion.times(dt)
-    progress(f"HumanTrack: {len(t)} frames over the gait cycle {cycle[0]:.3f}-{cycle[1]:.3f} s")
+    start = max(cycle[0] - lead_in, table.time[0] + EDGE_S)
+    n_lead = int(np.floor((cycle[0] - start) / dt + 1e-9))
+    t = np.concatenate([cycle[0] - dt * np.arange(n_lead, 0, -1), motion.times(dt)])
+    progress(f"HumanTrack: {len(t)} frames, gait cycle {cycle[0]:.3f}-{cycle[1]:.3f} s"
+             + (f" after {n_lead * dt:.2f} s lead-in" if n_lead else ""))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # coordinate warnings were already given once
         track = build_track(human, t, *motion.evaluate(t))
@@ -87,7 +119,16 @@ def prepare(motion_path=None, grf_path=None, mass=None, model_path=None, cutoff_
     if measured is not None:
         measured.force = {s: measured.force[s] @ R_WG.T for s in SIDES}
         measured.moment = {s: measured.moment[s] @ R_WG.T for s in SIDES}
-    return Subject(human, motion, track, contact, ground_height(track.foot_low, contact), measured)
+    return Subject(human, motion, track, contact, ground_height(track.foot_low, contact), measured,
+                   recruitment_coordinates(human, motion), n_lead)
+
+
+def recruitment_coordinates(human, motion):
+    """Leg coordinates that move: locked ones (constant in the motion, e.g. subtalar and mtp in
+    many IK results) carry their load through the joint structure, as in OpenSim's SO tool."""
+    idx = np.arange(LEG_SLICE.start, LEG_SLICE.stop)
+    moving = np.ptp(motion.q_filtered[:, idx], axis=0) > 1e-6
+    return idx[moving]
 
 
 def foot_points(track):
@@ -113,14 +154,27 @@ def human_loads(subject, extra_wrench=None, use_measured=False):
     return grf, joint_torques(tr, grf.force, grf.moment)
 
 
-def muscle_recruitment(subject, tau):
-    """Static optimization over the leg coordinates (both legs, all 80 muscles)."""
-    tr = subject.track
-    return recruit(tau[:, LEG_SLICE], jnp.asarray(tr.moment_arm[:, LEG_SLICE]),
-                   jnp.asarray(tr.fmax), jnp.asarray(tr.fpassive))
+def muscle_recruitment(subject, tau, force_velocity=True):
+    """Static optimization over the moving leg coordinates (both legs, all 80 muscles), on the
+    reported cycle; tau (T_cycle, n).
+
+    force_velocity=False uses the isometric capacity F0*FL(l): with a rigid tendon the whole
+    muscle-tendon velocity is attributed to the fibres, which understates the force of
+    long-tendon muscles (soleus, gastrocnemii) in running push-off.
+    """
+    tr, idx, cyc = subject.track, subject.so_coords, subject.cycle
+    fmax = tr.fmax if force_velocity else tr.fmax_isometric
+    return recruit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(fmax[cyc]),
+                   jnp.asarray(tr.fpassive[cyc]))
 
 
-def run_noexo(subject, use_measured=False):
-    grf, tau = human_loads(subject, use_measured=use_measured)
-    so = muscle_recruitment(subject, tau)
+def cycle_part(subject, tree):
+    """The reported gait cycle's frames of every (T, ...) array in a pytree."""
+    import jax
+    return jax.tree_util.tree_map(lambda a: a[subject.cycle], tree)
+
+
+def run_noexo(subject, use_measured=False, force_velocity=True):
+    grf, tau = cycle_part(subject, human_loads(subject, use_measured=use_measured))
+    so = muscle_recruitment(subject, tau, force_velocity)
     return {"grf": grf, "tau": tau, "recruitment": so}

@@ -8,18 +8,26 @@ Per time frame we solve
 activations). With B = R diag(fmax) and d = tau - R fp this is the bound
 constrained linear least-squares problem ||[I; sqrt(w) B] a - [0; sqrt(w) d]||^2.
 
-Forward solve (no gradients): projected Newton / active-set iteration
-(Bertsekas 1982). Each iteration fixes the variables that sit (within eps) at a
-bound with the gradient pushing outward, snaps them onto the bound, takes the
-exact Newton step on the free set and projects onto the box, with a vectorised
-backtracking over a few step lengths. The Newton system on the free set,
-(I + w B_F^T B_F) x = r, is solved with the Woodbury identity
-x = r - B_F^T (I/w + B_F B_F^T)^{-1} B_F r, i.e. one J x J Cholesky per
-iteration instead of an M x M one (J ~ 14 << M ~ 80). K = I/w + B_F B_F^T is
-always positive definite (>= I/w), so the factorisation never fails. The step
-is taken in correction form (from the current gradient), so repeated iterations
-on an unchanged active set act as iterative refinement. The iteration count is
-fixed, which keeps the solve jit / vmap / scan friendly.
+Forward solve (no gradients, fixed iteration count so it is jit / vmap /
+scan friendly): `iters` iterations in total, of which iters // 5 (at least one)
+are projected-Newton iterations and the rest interior-point iterations.
+
+* Mehrotra predictor-corrector primal-dual interior point for the box QP.
+  Its Newton system (D + w B^T B) da = r with D diagonal is solved with the
+  Woodbury identity, i.e. one J x J Cholesky of I/w + B D^{-1} B^T per
+  iteration instead of an M x M one (J ~ 14 << M ~ 80); that matrix is >= I/w,
+  so the factorisation never fails. Being a Newton method it is insensitive to
+  the bad scaling (w (R fmax)^2 ~ 1e6 vs 1) and its iteration count does not
+  depend on how many bounds are active. ~20 iterations reach ~1e-12 relative
+  cost on realistic problems.
+* Projected Newton / active-set iterations (Bertsekas 1982) then identify the
+  active set exactly and land on the exact solution: variables within eps of a
+  bound with the gradient pushing outward are fixed, the Newton step is taken
+  on the free set ((I + w B_F^T B_F)^{-1} by the same Woodbury solve) and
+  projected onto the box, with a vectorised backtracking (cost of a few
+  candidate points, take the best). Started cold, projected Newton alone needs
+  40-60+ iterations on these problems (the projection wrecks the
+  ill-conditioned Newton steps), which is why the interior point goes first.
 
 Differentiation: implicit differentiation through the identified active set.
 After the stop_gradient'ed solve a*, one more Newton correction on the final
@@ -43,10 +51,10 @@ from jax.scipy.linalg import cho_factor, cho_solve
 
 import exojax  # noqa: F401  (x64 + compile cache)
 
-FMAX_FLOOR = 1e-3   # N; floor on the active capacity, keeps B well defined
+FMAX_FLOOR = 1e-3   # N; floor on the active capacity (also guards negative inputs)
 EPS_ACTIVE = 1e-3   # Bertsekas epsilon for the near-bound (fixed) set
+MU_MIN = 1e-13      # lower bound on the interior-point centering target
 _STEPS = 2.0 ** -jnp.arange(8.0)   # backtracking step lengths 1 .. 1/128
-_TIE = 1e-12        # relative cost tolerance: prefer the longest step among ties
 
 
 class Recruitment(NamedTuple):
@@ -67,33 +75,97 @@ def _cost(a, B, d, w):
 
 
 def _half_grad(a, B, d, w):
+    # half the cost gradient: Q a + c with Q = I + w B^T B, c = -w B^T d
     return a - w * (B.T @ (d - B @ a))
 
 
+def _woodbury(B, dinv, w):
+    """r -> (diag(1/dinv) + w B^T B)^{-1} r via one J x J Cholesky."""
+    BD = B * dinv
+    fac = cho_factor(BD @ B.T + jnp.eye(B.shape[0]) / w)
+    return lambda r: dinv * r - BD.T @ cho_solve(fac, BD @ r)
+
+
 def _newton_inverse(B, free, w):
-    """r -> (I + w Bp^T Bp)^{-1} r with Bp = B restricted to the free columns."""
-    Bp = B * free
-    K = Bp @ Bp.T + jnp.eye(B.shape[0]) / w
-    fac = cho_factor(K)
-    return lambda r: r - Bp.T @ cho_solve(fac, Bp @ r)
+    """r -> (I + w Bp^T Bp)^{-1} r, Bp = B restricted to the free columns.
+
+    This is the free-set Newton matrix with identity rows for the fixed set."""
+    return _woodbury(B * free, jnp.ones(B.shape[1]), w)
 
 
-def _iterate(a, B, d, w):
-    """One projected Newton iteration with vectorised backtracking."""
+# --- primal-dual interior point (Mehrotra predictor-corrector) -------------
+
+def _ipm_init(B, d, w):
+    a = jnp.full(B.shape[1], 0.5)
+    g = _half_grad(a, B, d, w)
+    k = 1.0 + jnp.max(jnp.abs(g))
+    # dual feasible start: z - y = g
+    return a, 1.0 - a, jnp.maximum(g, 0.0) + k, jnp.maximum(-g, 0.0) + k
+
+
+def _to_boundary(x, dx, frac=0.995):
+    r = jnp.where(dx < 0, -x / jnp.where(dx < 0, dx, -1.0), jnp.inf)
+    return jnp.minimum(1.0, frac * jnp.min(r))
+
+
+def _ipm_iter(state, B, d, w):
+    # a: activations, s = 1 - a (kept separately for accuracy near a = 1),
+    # z, y: multipliers of a >= 0 and a <= 1; all strictly positive.
+    a, s, z, y = state
+    rd = _half_grad(a, B, d, w) - z + y
+    mu = (a @ z + s @ y) / (2 * a.shape[0])
+    solve = _woodbury(B, 1.0 / (1.0 + z / a + y / s), w)
+
+    def direction(rz, ry):
+        da = solve(-rd - rz / a + ry / s)
+        return da, (-rz - z * da) / a, (-ry + y * da) / s
+
+    def step_length(da, dz, dy):
+        return jnp.minimum(jnp.minimum(_to_boundary(a, da), _to_boundary(s, -da)),
+                           jnp.minimum(_to_boundary(z, dz), _to_boundary(y, dy)))
+
+    da, dz, dy = direction(a * z, s * y)                       # predictor
+    al = step_length(da, dz, dy)
+    mu_aff = ((a + al * da) @ (z + al * dz) + (s - al * da) @ (y + al * dy)) / (2 * a.shape[0])
+    smu = jnp.maximum(mu * (mu_aff / mu) ** 3, MU_MIN)
+    da, dz, dy = direction(a * z + da * dz - smu, s * y - da * dy - smu)   # corrector
+    al = step_length(da, dz, dy)
+    return a + al * da, s - al * da, z + al * dz, y + al * dy
+
+
+# --- projected Newton (Bertsekas) finishing iterations ---------------------
+
+def _pn_iter(a, B, d, w):
     h = _half_grad(a, B, d, w)
     hdiag = 1.0 + w * jnp.sum(B * B, axis=0)
     eps = jnp.minimum(EPS_ACTIVE, jnp.max(jnp.abs(a - jnp.clip(a - h / hdiag, 0.0, 1.0))))
-    fix_lo = (a <= eps) & (h > 0)
-    fix_hi = (a >= 1.0 - eps) & (h < 0)
-    free = ~(fix_lo | fix_hi)
-    a_snap = jnp.where(fix_lo, 0.0, jnp.where(fix_hi, 1.0, a))
-    hs = jnp.where(free, _half_grad(a_snap, B, d, w), 0.0)
-    step = jnp.where(free, -_newton_inverse(B, free, w)(hs), a_snap - a)
-    cand = jnp.clip(a[None] + _STEPS[:, None] * step[None], 0.0, 1.0)
-    cand = jnp.concatenate([cand, a[None]])          # t = 0 keeps the cost monotone
-    costs = jax.vmap(_cost, (0, None, None, None))(cand, B, d, w)
-    ok = costs <= jnp.min(costs) * (1.0 + _TIE)
-    return cand[jnp.argmax(ok)]
+    fixed = ((a <= eps) & (h > 0)) | ((a >= 1.0 - eps) & (h < 0))
+    free = ~fixed
+    # Bertsekas direction: Newton on the free set, scaled gradient on the fixed set
+    step = jnp.where(free, -_newton_inverse(B, free, w)(jnp.where(free, h, 0.0)), -h / hdiag)
+    ratio = jnp.where(step > 0, (1.0 - a) / jnp.where(step > 0, step, 1.0),
+                      jnp.where(step < 0, -a / jnp.where(step < 0, step, -1.0), jnp.inf))
+    tmax = jnp.clip(jnp.min(jnp.where(free, ratio, jnp.inf)), 0.0, 1.0)
+    # active-set guess from the unscaled projected gradient step a - h (Q >= I;
+    # primal-dual active-set rule): snap onto the bounds and solve the reduced
+    # KKT system on the rest. Lands on the solution once the guess is right;
+    # Bertsekas' shrinking eps alone is slow on nearly degenerate frames.
+    lo = a - h <= 0.0
+    hi = a - h >= 1.0
+    free_s = ~(lo | hi)
+    a_snap = jnp.where(lo, 0.0, jnp.where(hi, 1.0, a))
+    hs = jnp.where(free_s, _half_grad(a_snap, B, d, w), 0.0)
+    a_kkt = jnp.clip(a_snap - _newton_inverse(B, free_s, w)(hs), 0.0, 1.0)
+    # candidates: projected arc P(a + t step), the longest feasible step along
+    # the free-set direction, the snapped KKT point, and a itself (monotone)
+    cand = jnp.concatenate([jnp.clip(a[None] + _STEPS[:, None] * step[None], 0.0, 1.0),
+                            jnp.clip(a + tmax * step, 0.0, 1.0)[None], a_kkt[None], a[None]])
+    # exact cost change f(a + p) - f(a) = 2 h.p + p.p + w |B p|^2, accurate
+    # for small p (no cancellation against the full cost); longest step wins ties
+    p = cand - a[None]
+    bp = p @ B.T
+    dcost = 2.0 * p @ h + jnp.sum(p * p, 1) + w * jnp.sum(bp * bp, 1)
+    return cand[jnp.argmin(dcost)]
 
 
 def _solve_frame(tau, R, fmax, fp, w, iters):
@@ -101,18 +173,20 @@ def _solve_frame(tau, R, fmax, fp, w, iters):
     B = R * fmax[None, :]
     d = tau - R @ fp
 
-    # forward solve, no gradients
+    # forward solve, no gradients: interior point, then projected Newton
+    n_pn = max(1, iters // 5)
     Bs, ds, ws = jax.lax.stop_gradient((B, d, w))
-    allfree = jnp.ones(B.shape[1], bool)
-    a0 = jnp.clip(-_newton_inverse(Bs, allfree, ws)(_half_grad(jnp.zeros(B.shape[1]), Bs, ds, ws)), 0.0, 1.0)
-    a_star = jax.lax.fori_loop(0, iters, lambda _, a: _iterate(a, Bs, ds, ws), a0)
+    st = jax.lax.fori_loop(0, iters - n_pn, lambda _, s: _ipm_iter(s, Bs, ds, ws), _ipm_init(Bs, ds, ws))
+    a_star = jnp.clip(jnp.nan_to_num(st[0], nan=0.5), 0.0, 1.0)
+    a_star = jax.lax.fori_loop(0, n_pn, lambda _, a: _pn_iter(a, Bs, ds, ws), a_star)
     a_star = jax.lax.stop_gradient(a_star)
 
-    # differentiable polish: one Newton correction on the final free set
+    # differentiable polish: one Newton correction on the final free set with
+    # the Newton matrix held constant -> implicit-function-theorem gradient
     free = (a_star > 0.0) & (a_star < 1.0)
     hs = jnp.where(free, _half_grad(a_star, B, d, w), 0.0)
     delta = -_newton_inverse(Bs, free, ws)(hs)
-    a = jnp.clip(a_star + jax.lax.stop_gradient(delta), 0.0, 1.0) + (delta - jax.lax.stop_gradient(delta))
+    a = a_star + (delta - jax.lax.stop_gradient(delta))   # value a*, gradient d(delta)
 
     force = a * fmax + fp
     res = tau - R @ force
@@ -140,7 +214,8 @@ def recruit(tau, R, fmax, fp, w=100.0, iters=30):
     fmax (T, M) active capacity F0 * FL * FV [N], floored at FMAX_FLOOR;
     fp (T, M) passive forces [N]. A single frame without the T axis is accepted;
     R, fmax, fp without a T axis are broadcast over frames. w > 0 is the residual
-    weight, iters the fixed projected-Newton iteration count. Differentiable
+    weight, iters the fixed total iteration count (interior point + projected
+    Newton, see the module docstring). Differentiable
     (jax.grad / vmap / jit) w.r.t. tau, R, fmax, fp and w.
     """
     return _recruit_jit(tau, R, fmax, fp, w, iters)

@@ -38,15 +38,19 @@ def grf_table(grf):
     return cols, np.stack(data, axis=1)
 
 
-def case_summary(human, result):
+def case_summary(subject, result):
+    human = subject.human
     grf, tau, so = result["grf"], result["tau"], result["recruitment"]
     res = np.asarray(so.residual)
+    peak = np.abs(np.asarray(tau)[:, subject.so_coords]).max()
     return {"peak_torque_Nm": metrics.peak_torques(human, tau),
             "peak_grf_N": metrics.peak_grf(grf.force),
             "peak_activation": metrics.peak_activation(human, so.activation),
             "peak_flight_residual_N": float(np.abs(np.asarray(grf.residual)[:, :3]).max()),
             "static_optimization": {"max_residual_Nm": float(np.abs(res).max()),
-                                    "mean_abs_residual_Nm": float(np.abs(res).mean())}}
+                                    "mean_abs_residual_Nm": float(np.abs(res).mean()),
+                                    "frames_residual_below_2pct_peak": float(
+                                        np.mean(np.all(np.abs(res) < 0.02 * peak, axis=1)))}}
 
 
 def _write_both(out, stem, t, cols, data):
@@ -56,7 +60,7 @@ def _write_both(out, stem, t, cols, data):
 
 def write_case(out, case, subject, result):
     out = Path(out)
-    human, t = subject.human, subject.track.time
+    human, t = subject.human, subject.cycle_time
     _write_both(out, f"{case}_grf", t, *grf_table(result["grf"]))
     _write_both(out, f"{case}_torques", t, [f"{c}_moment" for c in human.coords],
                 metrics.osim_torques(human, result["tau"]))
@@ -70,14 +74,14 @@ def cycle_percent(t):
 def figures(out, subject, results):
     """GRF, left hip/knee torques and the six muscle activations, all cases overlaid."""
     out = Path(out)
-    human, x = subject.human, cycle_percent(subject.track.time)
+    human, x = subject.human, cycle_percent(subject.cycle_time)
     grf = {name: {} for name in metrics.GRF_AXES}
     for case, r in results.items():
         g = metrics.ground_frame(np.asarray(r["grf"].force)).sum(axis=1)
         for name, i in metrics.GRF_AXES.items():
             grf[name][case] = g[:, i]
     if subject.measured is not None:
-        m = metrics.ground_frame(sum(subject.measured.force[s] for s in SIDES))
+        m = metrics.ground_frame(subject.measured_force().sum(axis=1))
         for name, i in metrics.GRF_AXES.items():
             grf[name]["measured"] = m[:, i]
     plot_panels(out / "grf.png", x, grf, "Ground reaction force (both feet)", "force (N)")

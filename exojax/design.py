@@ -1,0 +1,120 @@
+"""Exoskeleton design parameters: one pytree (nested dict of float arrays), paper defaults.
+
+Geometry is expressed relative to the human it is fitted to (``exojax.exo_model.fit``): lateral
+offsets of the exo joints from the human hip and knee centres, link length changes, strap and
+actuator attachment points in segment frames (OpenSim axes: x forward, y up, z right; left-side
+z values are mirrored). Masses and inertias: Table 1; strap constants: Table 2.
+"""
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+
+from exojax.errors import InputError
+
+PARTS = ("load_support", "pelvis", "femur", "tibia")
+STRAPS = ("femur", "tibia")
+
+
+def default_design():
+    f = lambda *v: np.array(v if len(v) > 1 else v[0], dtype=float)  # noqa: E731
+    return {
+        "mass": {"load_support": f(3.0), "pelvis": f(5.0), "femur": f(3.0), "tibia": f(2.0)},
+        # principal moments (kg m^2) about each part's COM, axes x fore-aft, y vertical, z lateral
+        "inertia": {"load_support": f(0.150, 0.050, 0.110), "pelvis": f(0.0181, 0.0311, 0.0172),
+                    "femur": f(0.0640, 0.0011, 0.0640), "tibia": f(0.0420, 0.0007, 0.0420)},
+        "strap": {
+            s: {"k": f(160000.0, 1600.0, 1600.0), "c": f(400.0, 40.0, 40.0)} for s in STRAPS},
+        "geometry": {
+            # load support COM relative to the pelvis origin (pelvis frame)
+            "load_support_com": f(-0.16, 0.06, 0.0),
+            # exo-pelvis (ab/adduction) hinge relative to the hip centre: (x, y up, lateral)
+            "pelvis_hinge": f(0.0, 0.14, 0.13),
+            "hip_lateral": f(0.13),          # exo hip axis: lateral of the hip centre, on its axis
+            "knee_lateral": f(0.11),         # exo knee axis: lateral of the knee centre
+            "femur_length": f(0.0),          # change of the exo hip-knee distance from the human's
+            "pelvis_com": f(0.0, 0.06, 0.0),   # relative to the exo-pelvis hinge
+            "femur_com": f(0.0, -0.5, 0.0),    # y as a fraction of the exo femur length
+            "tibia_com": f(0.0, -0.35, 0.0),   # y as a fraction of the human tibia length
+        },
+        # strap points on the human segment (segment frame; y as a fraction of segment length)
+        "strap_site": {"femur": f(0.02, -0.55, 0.07), "tibia": f(0.03, -0.30, 0.05)},
+        # actuator end points in the parent / child part frames (relative to the joint spanned)
+        "actuator_site": {
+            "pelvis": {"parent": f(0.0, 0.10, -0.10), "child": f(0.0, 0.10, 0.0)},  # load support -> exo-pelvis
+            "hip": {"parent": f(0.10, 0.02, 0.0), "child": f(0.06, -0.20, 0.0)},     # exo-pelvis -> exo-femur
+            "knee": {"parent": f(-0.07, 0.22, 0.0), "child": f(-0.07, -0.12, 0.0)},  # exo-femur -> exo-tibia
+        },
+        "actuator_limit": f(4000.0),
+    }
+
+
+def _flatten(tree, prefix=""):
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            yield from _flatten(v, f"{prefix}{k}.")
+    else:
+        yield prefix[:-1], tree
+
+
+def check_design(design, source="design"):
+    """Raise InputError on physically impossible values."""
+    for name, v in _flatten(design):
+        v = np.asarray(v)
+        if not np.all(np.isfinite(v)):
+            raise InputError(source, f"parameter '{name}' is not finite")
+        if (name.startswith(("mass.", "inertia.", "strap.")) or name == "actuator_limit") and np.any(v < 0):
+            raise InputError(source, f"parameter '{name}' must not be negative, got {v.tolist()}")
+    if float(np.asarray(design["actuator_limit"])) <= 0:
+        raise InputError(source, "parameter 'actuator_limit' must be positive")
+
+
+def _set(tree, path, value, source):
+    node = tree
+    for i, key in enumerate(path[:-1]):
+        if not isinstance(node, dict) or key not in node:
+            raise InputError(source, f"unknown design parameter '{'.'.join(path[:i + 1])}'")
+        node = node[key]
+    last = path[-1]
+    if not isinstance(node, dict) or last not in node or isinstance(node[last], dict):
+        raise InputError(source, f"unknown design parameter '{'.'.join(path)}'")
+    old = np.asarray(node[last])
+    new = np.asarray(value, dtype=float)
+    if new.shape != old.shape:
+        raise InputError(source, f"parameter '{'.'.join(path)}' needs shape {old.shape}, got {new.shape}")
+    node[last] = new
+
+
+def apply_overrides(design, overrides, source="design"):
+    """Override parameters from a nested dict or dotted names ({"strap.femur.k": [...]})."""
+    design = copy.deepcopy(design)
+
+    def walk(d, path):
+        for k, v in d.items():
+            p = path + str(k).split(".")
+            if isinstance(v, dict):
+                walk(v, p)
+            else:
+                _set(design, p, v, source)
+    if not isinstance(overrides, dict):
+        raise InputError(source, "design file must hold a JSON object")
+    walk(overrides, [])
+    check_design(design, source)
+    return design
+
+
+def load_design(path=None):
+    """Paper design, overridden by a JSON file when given."""
+    design = default_design()
+    if path is None:
+        return design
+    try:
+        with open(path, encoding="utf-8") as f:
+            overrides = json.load(f)
+    except OSError as e:
+        raise InputError(path, f"cannot read design file ({e.strerror})") from None
+    except ValueError as e:
+        raise InputError(path, f"not valid JSON ({e})") from None
+    return apply_overrides(design, overrides, str(path))
