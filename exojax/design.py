@@ -39,8 +39,9 @@ def default_design():
             "femur_com": f(0.0, -0.5, 0.0),    # y as a fraction of the exo femur length
             "tibia_com": f(0.0, -0.35, 0.0),   # y as a fraction of the human tibia length
         },
-        # strap points on the human segment (segment frame; y as a fraction of segment length)
-        "strap_site": {"femur": f(0.02, -0.55, 0.07), "tibia": f(0.03, -0.30, 0.05)},
+        # strap points on the human segment axis (segment frame; y as a fraction of segment length):
+    # a cuff transmits its load to the bone axis, so fore-aft loads make no axial-rotation torque
+        "strap_site": {"femur": f(0.0, -0.55, 0.0), "tibia": f(0.0, -0.30, 0.0)},
         # actuator end points in the parent / child part frames (relative to the joint spanned)
         "actuator_site": {
             "pelvis": {"parent": f(0.0, 0.10, -0.10), "child": f(0.0, 0.10, 0.0)},  # load support -> exo-pelvis

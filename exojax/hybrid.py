@@ -19,14 +19,13 @@ from exojax.exo_model import actuator_points, exo_arrays
 from exojax.grf import predict_grf
 from exojax.human_model import SIDES
 from exojax.human_track import LOAD_BODIES
-from exojax.lsq import box_lsq
+from exojax.controllers import actuator_forces
 from exojax.straps import displacement, strap_force
 
 ROOT = LOAD_BODIES.index("Full Body")
 # straps in the paper's order, with the exo part (body index in the exo model) they hold
 STRAPS = ("femur_l", "tibia_l", "femur_r", "tibia_r")
 STRAP_EXO_BODY = {"femur_r": 3, "tibia_r": 4, "femur_l": 6, "tibia_l": 7}
-CONTROLLERS = ("passive", "mic", "mac")
 
 
 class Inputs(NamedTuple):
@@ -244,21 +243,9 @@ def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x
         grf, tau = _human_side(static, x, Fw, ph, -F, -Mo)
         return a_e, grf, tau, jnp.concatenate([-F, -Mo])
 
-    lim = design["actuator_limit"]
     if FA is None:
-        if controller == "passive":
-            FA = jnp.zeros(6)
-        elif controller == "mic":
-            FA = box_lsq(M_A, M_SE @ f.reshape(-1), -lim, lim)
-        elif controller == "mac":
-            _, _, tau0, _ = dynamics(jnp.zeros(6))
-            tau_M = tau0[jnp.array(static.hip_knee_rows)]
-            M_SH = _human_arms(static, x, ph)
-            G = M_SH @ M_SH.T
-            FS_des = M_SH.T @ jnp.linalg.solve(G + 1e-9 * jnp.trace(G) * jnp.eye(8), tau_M)
-            FA = box_lsq(M_A, -M_SE @ FS_des, -lim, lim)
-        else:
-            raise ValueError(f"unknown controller '{controller}'")
+        FA = actuator_forces(controller, design, static, M_A, M_SE, f, lambda: dynamics(jnp.zeros(6))[2],
+                             lambda: _human_arms(static, x, ph))
     a_e, grf, tau, ls = dynamics(FA)
     out = StepOut(tau, grf.force[0], grf.cop[0], grf.free_moment[0], grf.moment[0], grf.residual[0],
                   f, -Fw, FA, q_e, a_e, ls)

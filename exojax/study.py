@@ -1,0 +1,67 @@
+"""The paper's four-case study: no exo, passive exo, MIC and MAC controllers."""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from exojax.grf import GRF
+from exojax.hybrid import STRAPS, make_inputs, make_static, simulate
+from exojax.joint_reaction import SIDE_INDEX, axial, knee_force
+from exojax.pipeline import cycle_part, human_loads, muscle_recruitment
+
+CASES = ("noexo", "passive", "mic", "mac")
+
+
+class Study:
+    """Everything shared by the cases of one subject: inputs, compiled simulators."""
+
+    def __init__(self, subject, dt, force_velocity=True, use_measured=False):
+        from mujoco import mjx
+        from exojax.exo_model import exo_mjmodel
+        self.subject, self.dt = subject, dt
+        self.force_velocity, self.use_measured = force_velocity, use_measured
+        self.static = make_static(subject, mjx.put_model(exo_mjmodel()))
+        self.inputs = make_inputs(subject)
+        self._sim = {}
+
+    def simulator(self, controller):
+        if controller not in self._sim:
+            st, dt = self.static, self.dt
+            self._sim[controller] = jax.jit(lambda d, x: simulate(d, st, x, controller, dt))
+        return self._sim[controller]
+
+    def run(self, case, design):
+        sub = self.subject
+        if case == "noexo":
+            grf, tau = cycle_part(sub, human_loads(sub, use_measured=self.use_measured))
+            exo = None
+        else:
+            exo = cycle_part(sub, self.simulator(case)(design, self.inputs))
+            grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
+            tau = exo.tau
+        so = muscle_recruitment(sub, tau, self.force_velocity)
+        result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
+        result["knee_jrf"] = knee_jrf(sub, result, "l")
+        return result
+
+
+def knee_jrf(subject, result, side):
+    """Axial knee joint reaction force (N, compression negative) over the reported cycle."""
+    tr = subject.track
+    k = SIDE_INDEX[side]
+    cyc = subject.cycle
+    strap = None
+    if result["exo"] is not None:
+        strap = result["exo"].strap_on_human[:, STRAPS.index(f"tibia_{side}")]
+    F = knee_force(jnp.asarray(tr.shank_inertial[cyc, k]), jnp.asarray(tr.shank_muscle_dir[cyc, k]),
+                   result["recruitment"].force, result["grf"].force[:, k], strap)
+    tibia = subject.human.body(f"tibia_{side}")
+    return axial(F, jnp.asarray(tr.xmat[cyc, tibia]))
+
+
+def peak_strap_forces(exo):
+    """Largest |component| per strap: fore_aft (x), vertical (y), lateral (z), segment frames."""
+    s = np.abs(np.asarray(exo.strap))
+    return {name: {"fore_aft": float(s[:, k, 0].max()), "vertical": float(s[:, k, 1].max()),
+                   "lateral": float(s[:, k, 2].max())} for k, name in enumerate(STRAPS)}
