@@ -44,14 +44,21 @@ def human_fit(human):
     return HumanFit(human.pelvis_in_root.copy(), hip, knee, tib)
 
 
-def build_exo_spec():
-    """Exo structure; numbers are placeholders replaced by ``exo_arrays``."""
-    spec = mujoco.MjSpec()
-    spec.compiler.autolimits = True
-    spec.option.disableflags = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
-                                   | mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    root = spec.worldbody.add_body(name="load_support", mass=1.0, inertia=[1, 1, 1])
-    root.add_freejoint(name="exo_root")
+def build_exo_spec(parent=None):
+    """Exo structure; numbers are placeholders replaced by ``exo_arrays``.
+
+    parent: an MjSpec body to weld the load support to (the coupled human + exo model);
+    default a new spec whose root has a free joint.
+    """
+    spec = None
+    if parent is None:
+        spec = mujoco.MjSpec()
+        spec.option.disableflags = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+                                       | mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        parent = spec.worldbody
+    root = parent.add_body(name="load_support", mass=1.0, inertia=[1, 1, 1])
+    if spec is not None:
+        root.add_freejoint(name="exo_root")
     root.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.05, 0.15, 0.1], contype=0, conaffinity=0,
                   mass=0, rgba=[0.3, 0.3, 0.35, 1])
     for s in SIDES:
@@ -66,6 +73,28 @@ def build_exo_spec():
             b.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, 0, -L, 0], size=[0.02, 0, 0],
                        contype=0, conaffinity=0, mass=0, rgba=[0.2, 0.5, 0.8, 1])
     return spec
+
+
+def coupled_mjmodel(human, design):
+    """One MjModel of human and exo (load support welded to the human's root), for cross-checks:
+    human bodies and DOFs first, exo appended; exo numbers from ``exo_arrays``."""
+    from mujoco import mjx
+    from exojax.human_model import human_spec
+    spec, _ = human_spec(human)
+    build_exo_spec(spec.body("Full Body"))
+    from exojax.human_model import _compile
+    m = _compile(spec)
+    nb = human.model.nbody
+    for f in ("body_mass", "body_inertia", "body_ipos", "body_iquat"):
+        getattr(m, f)[:nb] = getattr(human.model, f)
+    m.opt.disableflags = human.model.opt.disableflags
+    m.dof_armature[:], m.dof_damping[:] = 0.0, 0.0
+    ex = exo_arrays(mjx.put_model(exo_mjmodel()), design, human_fit(human))
+    for f in ("body_pos", "body_quat", "body_ipos", "body_iquat", "body_mass", "body_inertia"):
+        getattr(m, f)[nb:] = np.asarray(getattr(ex, f))[1:]
+    m.body_pos[nb], m.body_quat[nb] = 0.0, [1.0, 0, 0, 0]    # load support frame = human root frame
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+    return m
 
 
 def exo_mjmodel():

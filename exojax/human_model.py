@@ -70,6 +70,7 @@ class HumanModel:
     pelvis_in_root: np.ndarray    # rotation of the pelvis frame in the free body's frame (3x3)
     foot_geoms: dict = field(default_factory=dict)   # side -> geom ids touching the ground
     source: str = "MyoLeg"
+    build_args: tuple = (None, None)   # (mass, osim) to rebuild the spec
 
     @property
     def nv(self):
@@ -217,6 +218,26 @@ def build_human(mass=None, osim=None, source="MyoLeg"):
         raise InputError("--mass", f"subject mass must be positive, got {mass}")
     if mass is None and osim is None:
         raise InputError("--mass", "subject mass is required (give --mass KG or --model SUBJECT.osim)")
+    spec, base_model, target = _build_spec(mass, osim)
+    model = _compile(spec)
+    model.dof_armature[:] = 0.0   # prescribed-motion dynamics: no solver padding, no joint damping
+    model.dof_damping[:] = 0.0
+    ratio = target / float(model.body_mass.sum())   # exact subject mass, segment proportions kept
+    model.body_mass[:] *= ratio
+    model.body_inertia[:] *= ratio
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    if osim is not None:
+        _rescale_lengthranges(base_model, model)
+    return _describe(model, target, source, (mass, osim))
+
+
+def human_spec(human):
+    """The uncompiled MjSpec of a HumanModel (its compiled masses are normalised afterwards)."""
+    spec, _, target = _build_spec(*human.build_args)
+    return spec, target
+
+
+def _build_spec(mass, osim):
     spec = _quiet_myolegs_spec()
     base_model = _compile(spec)
     trunk = spec.body("lumbar5")
@@ -229,16 +250,7 @@ def build_human(mass=None, osim=None, source="MyoLeg"):
         from exojax.human_scaling import apply_osim
         apply_osim(spec, base_model, osim, _lumbar_joints, _add_arm, _set_inertial, _scale_body_geometry)
         target = float(mass) if mass is not None else float(osim.total_mass)
-    model = _compile(spec)
-    model.dof_armature[:] = 0.0   # prescribed-motion dynamics: no solver padding, no joint damping
-    model.dof_damping[:] = 0.0
-    ratio = target / float(model.body_mass.sum())   # exact subject mass, segment proportions kept
-    model.body_mass[:] *= ratio
-    model.body_inertia[:] *= ratio
-    mujoco.mj_setConst(model, mujoco.MjData(model))
-    if osim is not None:
-        _rescale_lengthranges(base_model, model)
-    return _describe(model, target, source)
+    return spec, base_model, target
 
 
 def _muscle_lengths(model):
@@ -253,7 +265,7 @@ def _rescale_lengthranges(base, model):
     model.actuator_lengthrange[:] = base.actuator_lengthrange * ratio[:, None]
 
 
-def _describe(model, mass, source):
+def _describe(model, mass, source, build_args):
     coords = independent_coordinates()
     qpos, dof, sign = [], [], []
     for c in coords:
@@ -288,7 +300,8 @@ def _describe(model, mass, source):
         feet[s] = np.array(ids)
     return HumanModel(model=model, mass=float(mass), coords=coords, coord_qpos=np.array(qpos),
                       coord_dof=np.array(dof), coord_sign=np.array(sign), couplings=tuple(couplings),
-                      muscles=muscles, pelvis_in_root=R_root.T @ R_pel, foot_geoms=feet, source=source)
+                      muscles=muscles, pelvis_in_root=R_root.T @ R_pel, foot_geoms=feet, source=source,
+                      build_args=build_args)
 
 
 def load_human(mass=None, model_path=None):

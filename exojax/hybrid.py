@@ -65,6 +65,7 @@ class StepOut(NamedTuple):
     strap_on_human: jnp.ndarray  # (4, 3) world force on the human segment
     actuator: jnp.ndarray      # (6,) pull positive
     q: jnp.ndarray             # (6,)
+    qvel: jnp.ndarray          # (6,)
     qacc: jnp.ndarray          # (6,)
     load_support: jnp.ndarray  # (6,) wrench the exo applies to the human root (F, M about origin)
 
@@ -248,7 +249,7 @@ def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x
                              lambda: _human_arms(static, x, ph))
     a_e, grf, tau, ls = dynamics(FA)
     out = StepOut(tau, grf.force[0], grf.cop[0], grf.free_moment[0], grf.moment[0], grf.residual[0],
-                  f, -Fw, FA, q_e, a_e, ls)
+                  f, -Fw, FA, q_e, v_e, a_e, ls)
     return out, a_e
 
 

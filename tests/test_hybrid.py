@@ -1,0 +1,106 @@
+"""The decomposed hybrid step (HumanTrack + MJX exo) against one coupled MuJoCo C model."""
+import warnings
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+N_FRAMES = 60
+SAMPLES = (5, 31, 58)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    from exojax.design import default_design
+    from exojax.pipeline import prepare
+    from exojax.study import Study
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        subject = prepare(dt=0.001)
+    study = Study(subject, 0.001)
+    inputs = jax.tree_util.tree_map(lambda a: a[:N_FRAMES], study.inputs)
+    return subject, study, inputs, default_design()
+
+
+@pytest.fixture(scope="module")
+def step_fn(setup):
+    from exojax import hybrid
+    from exojax.exo_model import actuator_points, exo_arrays
+    _, study, inputs, design = setup
+    st = study.static
+
+    def run(design, state, x, FA):
+        mx = exo_arrays(st.mx, design, st.fit)
+        acts = actuator_points(design, st.fit)
+        sites = hybrid.strap_sites(design, st)
+        x0 = jax.tree_util.tree_map(lambda a: a[0], inputs)
+        _, exo_sites = hybrid.initial_state(design, st, x0)
+        out, _ = hybrid.hybrid_step(design, st, "passive", mx, acts, sites, exo_sites, state, x, FA)
+        return out, exo_sites, acts
+    return jax.jit(run)
+
+
+def _apply(m, d, body, force, point, out):
+    mujoco.mj_applyFT(m, d, np.asarray(force, float), np.zeros(3), np.asarray(point, float), body, out)
+
+
+def test_step_matches_coupled_mujoco_model(setup, step_fn):
+    from exojax.exo_model import coupled_mjmodel
+    from exojax.hybrid import STRAP_EXO_BODY, STRAPS, simulate, strap_sites
+    from exojax.human_track import ID_DISABLE
+    subject, study, inputs, design = setup
+    human, track = subject.human, subject.track
+    traj = jax.jit(lambda d, x: simulate(d, study.static, x, "passive", 0.001))(design, inputs)
+    sites = strap_sites(design, study.static)
+    m = coupled_mjmodel(human, design)
+    d = mujoco.MjData(m)
+    nh, nb = human.nv, human.model.nbody
+    rng = np.random.default_rng(3)
+    for k in SAMPLES:
+        x = jax.tree_util.tree_map(lambda a: a[k], inputs)
+        state = (traj.q[k], traj.qvel[k])
+        FA = jnp.asarray(rng.uniform(-1500, 1500, 6))
+        out, exo_sites, acts = step_fn(design, state, x, FA)
+        d.qpos[:human.model.nq] = track.qpos[k]
+        d.qpos[human.model.nq:] = np.asarray(out.q)
+        d.qvel[:nh] = track.qvel[k]
+        d.qvel[nh:] = np.asarray(state[1])
+        saved = m.opt.disableflags
+        m.opt.disableflags = saved | ID_DISABLE
+        mujoco.mj_forward(m, d)
+        m.opt.disableflags = saved
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        ext = np.zeros(m.nv)
+        for s in range(2):   # GRF as predicted by the step
+            foot = human.body(f"calcn_{'rl'[s]}")
+            F, Mo = np.asarray(out.grf_force[s]), np.asarray(out.grf_moment[s])
+            mujoco.mj_applyFT(m, d, F, Mo - np.cross(d.xpos[foot], F), d.xpos[foot], foot, ext)
+        for j, name in enumerate(STRAPS):
+            eb = nb - 1 + STRAP_EXO_BODY[name]
+            p_e = d.xpos[eb] + d.xmat[eb].reshape(3, 3) @ np.asarray(exo_sites[j])
+            F_h = np.asarray(out.strap_on_human[j])
+            hb = human.body(name)
+            p_h = track.xpos[k, hb] + track.xmat[k, hb] @ np.asarray(sites[j])
+            _apply(m, d, hb, F_h, p_h, ext)
+            _apply(m, d, eb, -F_h, p_e, ext)
+        for a, (i, pa, j, pb) in enumerate(acts):
+            bi, bj = nb - 1 + i, nb - 1 + j
+            A = d.xpos[bi] + d.xmat[bi].reshape(3, 3) @ np.asarray(pa)
+            B = d.xpos[bj] + d.xmat[bj].reshape(3, 3) @ np.asarray(pb)
+            u = (B - A) / np.linalg.norm(B - A)
+            _apply(m, d, bi, float(FA[a]) * u, A, ext)
+            _apply(m, d, bj, -float(FA[a]) * u, B, ext)
+        bias = d.qfrc_bias
+        a_h = track.qacc[k]
+        a_e = np.linalg.solve(M[nh:, nh:], ext[nh:] - bias[nh:] - M[nh:, :nh] @ a_h)
+        tau_h = M[:nh, :nh] @ a_h + M[:nh, nh:] @ a_e + bias[:nh] - ext[:nh]
+        ref = track.P[k] @ tau_h
+        np.testing.assert_allclose(np.asarray(out.qacc), a_e, rtol=1e-6, atol=1e-6 * np.abs(a_e).max())
+        ours = np.asarray(out.tau)
+        scale = np.abs(ref[6:]).max()
+        np.testing.assert_allclose(ours[6:], ref[6:], rtol=1e-6, atol=1e-6 * scale)
+        # what the ground does not supply stays at the root, as the step reports it
+        np.testing.assert_allclose(ours[:3], np.asarray(out.residual[:3]), atol=1e-6 * scale)
