@@ -9,7 +9,7 @@ from pathlib import Path
 
 from exojax.errors import InputError
 
-CASES = ("noexo",)
+CASES = ("noexo", "passive", "mic", "mac")
 
 
 def _parser():
@@ -25,6 +25,9 @@ def _parser():
     r.add_argument("--out", type=Path, default=Path("results"), help="output directory")
     r.add_argument("--cutoff", type=float, default=12.0, help="low-pass cutoff for kinematics and GRF (Hz)")
     r.add_argument("--dt", type=float, default=0.001, help="simulation step (s)")
+    r.add_argument("--design", type=Path, help="JSON file overriding exoskeleton design parameters")
+    r.add_argument("--lead-in", type=float, default=1.0,
+                   help="simulated time before the reported gait cycle (exo start-up transient), s")
     r.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
     return p
@@ -36,9 +39,10 @@ def _warn_line(message, category, filename, lineno, file=None, line=None):
 
 def run(args):
     from exojax import report
+    from exojax.design import load_design
     from exojax.io.outputs import OutputDir, write_json
     from exojax.metrics import grf_validation
-    from exojax.pipeline import cycle_part, human_loads, prepare, progress, run_noexo
+    from exojax.pipeline import cycle_part, human_loads, prepare, progress
 
     cases = args.case or list(CASES)
     for c in cases:
@@ -48,17 +52,27 @@ def run(args):
         raise InputError("--mass", f"subject mass must be positive, got {args.mass}")
     if args.motion is None and args.grf is not None:
         raise InputError("--grf", "measured GRF needs the matching --motion")
+    if args.use_measured_grf and args.grf is None:
+        raise InputError("--use-measured-grf", "needs --grf with measured ground reaction forces")
+    if args.use_measured_grf and any(c != "noexo" for c in cases):
+        raise InputError("--use-measured-grf", "measured GRF only applies to the noexo case")
+    design = load_design(args.design)
     t0 = time.perf_counter()
-    subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt)
+    exo_cases = [c for c in cases if c != "noexo"]
+    subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt,
+                      lead_in=args.lead_in if exo_cases else 0.0)
+    from exojax.study import Study
+    study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf)
     results = {}
     for c in cases:
-        progress(f"case {c}: GRF, inverse dynamics, static optimization")
-        results[c] = run_noexo(subject, args.use_measured_grf, not args.no_force_velocity)
+        progress(f"case {c}" + (" (compiling the hybrid simulation)" if c in exo_cases else ""))
+        results[c] = study.run(c, design)
     summary = {
         "subject": {"mass_kg": subject.human.mass, "model": subject.human.source},
         "motion": {"source": subject.motion.source, "gait_cycle_s": list(subject.motion.cycle),
-                   "dt_s": args.dt, "cutoff_hz": args.cutoff,
+                   "lead_in_s": subject.n_lead * args.dt, "dt_s": args.dt, "cutoff_hz": args.cutoff,
                    "grf": "measured" if args.use_measured_grf else "predicted"},
+        "design": str(args.design) if args.design else "paper defaults",
         "static_optimization": {"weight": 100.0, "force_velocity": not args.no_force_velocity,
                                 "coordinates": [subject.human.coords[i - 6] for i in subject.so_coords]},
         "cases": {c: report.case_summary(subject, r) for c, r in results.items()},
@@ -72,6 +86,9 @@ def run(args):
         for c, r in results.items():
             report.write_case(tmp, c, subject, r)
         report.figures(tmp, subject, results)
+        md, csv = report.table3(summary, report.PAPER_TABLE3)
+        (tmp / "table3.md").write_text(md)
+        (tmp / "table3.csv").write_text(csv)
         summary["elapsed_s"] = time.perf_counter() - t0
         write_json(tmp / "summary.json", summary)
     progress(f"done in {time.perf_counter() - t0:.1f} s")

@@ -6,9 +6,14 @@ from pathlib import Path
 import numpy as np
 
 from exojax import metrics
+from exojax.exo_model import ACTUATORS
 from exojax.human_model import SIDES
+from exojax.hybrid import STRAPS
 from exojax.io.opensim import write_csv, write_sto
 from exojax.plots import plot_panels
+
+AXES = ("fore_aft", "vertical", "lateral")
+TABLE3 = ("hip_flexion", "hip_extension", "hip_abduction", "hip_rotation", "knee_extension")
 
 TORQUE_PANELS = {"hip flexion (+) / extension": "hip_flexion_l", "hip adduction (+) / abduction": "hip_adduction_l",
                  "hip rotation": "hip_rotation_l", "knee extension (+) / flexion": "knee_angle_l"}
@@ -43,14 +48,23 @@ def case_summary(subject, result):
     grf, tau, so = result["grf"], result["tau"], result["recruitment"]
     res = np.asarray(so.residual)
     peak = np.abs(np.asarray(tau)[:, subject.so_coords]).max()
-    return {"peak_torque_Nm": metrics.peak_torques(human, tau),
+    out = {"peak_torque_Nm": metrics.peak_torques(human, tau),
             "peak_grf_N": metrics.peak_grf(grf.force),
             "peak_activation": metrics.peak_activation(human, so.activation),
             "peak_flight_residual_N": float(np.abs(np.asarray(grf.residual)[:, :3]).max()),
+            "peak_knee_jrf_N": float(max(0.0, -np.asarray(result["knee_jrf"]).min())),
             "static_optimization": {"max_residual_Nm": float(np.abs(res).max()),
                                     "mean_abs_residual_Nm": float(np.abs(res).mean()),
                                     "frames_residual_below_2pct_peak": float(
                                         np.mean(np.all(np.abs(res) < 0.02 * peak, axis=1)))}}
+    exo = result.get("exo")
+    if exo is not None:
+        st, act = np.abs(np.asarray(exo.strap)), np.abs(np.asarray(exo.actuator))
+        out["peak_strap_force_N"] = {n: {a: float(st[:, k, i].max()) for i, a in enumerate(AXES)}
+                                     for k, n in enumerate(STRAPS)}
+        out["peak_actuator_force_N"] = {n: float(act[:, ACTUATORS.index(n)].max()) for n in
+                                        ("pelvis_l", "hip_l", "knee_l", "pelvis_r", "hip_r", "knee_r")}
+    return out
 
 
 def _write_both(out, stem, t, cols, data):
@@ -65,6 +79,47 @@ def write_case(out, case, subject, result):
     _write_both(out, f"{case}_torques", t, [f"{c}_moment" for c in human.coords],
                 metrics.osim_torques(human, result["tau"]))
     _write_both(out, f"{case}_activations", t, list(human.muscles), np.asarray(result["recruitment"].activation))
+    _write_both(out, f"{case}_knee_jrf", t, ["knee_l_axial_force"], np.asarray(result["knee_jrf"])[:, None])
+    exo = result.get("exo")
+    if exo is not None:
+        cols = [f"strap_{n}_{a}" for n in STRAPS for a in AXES] + [f"actuator_{a}" for a in ACTUATORS]
+        cols += [f"exo_{j}_{s}" for s in SIDES for j in ("pelvis", "hip", "knee")]
+        data = np.concatenate([np.asarray(exo.strap).reshape(len(t), -1), np.asarray(exo.actuator),
+                               np.asarray(exo.q)], axis=1)
+        _write_both(out, f"{case}_exo", t, cols, data)
+
+
+def table3(summary, paper=None):
+    """Markdown and CSV text of Table 3: peak torques with % vs noexo and vs passive."""
+    cases = summary["cases"]
+    head = ["case"] + list(TABLE3)
+    rows_md, rows_csv = [], [",".join(head + [f"{c}_vs_noexo_pct" for c in TABLE3]
+                                      + [f"{c}_vs_passive_pct" for c in TABLE3])]
+    pct = lambda v, ref: None if ref is None else 100.0 * (v - ref) / ref  # noqa: E731
+    for case, r in cases.items():
+        pk = r["peak_torque_Nm"]
+        vs_n = [pct(pk[k], cases["noexo"]["peak_torque_Nm"][k]) if "noexo" in cases and case != "noexo" else None
+                for k in TABLE3]
+        vs_p = [pct(pk[k], cases["passive"]["peak_torque_Nm"][k])
+                if "passive" in cases and case not in ("noexo", "passive") else None for k in TABLE3]
+        fmt = lambda v: "—" if v is None else f"{v:+.0f}%"  # noqa: E731
+        cells = [f"{pk[k]:.0f} ({fmt(a)}, {fmt(b)})" for k, a, b in zip(TABLE3, vs_n, vs_p)]
+        rows_md.append(f"| {case} | " + " | ".join(cells) + " |")
+        num = lambda v: "" if v is None else f"{v:.2f}"  # noqa: E731
+        rows_csv.append(",".join([case] + [f"{pk[k]:.2f}" for k in TABLE3] + [num(v) for v in vs_n + vs_p]))
+    md = ["Peak left hip and knee joint torques (Nm) over one gait cycle; (% vs noexo, % vs passive).", "",
+          "| case | hip flexion | hip extension | hip abduction | hip rotation | knee extension |",
+          "|---|---|---|---|---|---|"] + rows_md
+    if paper:
+        md += ["", "Paper (Zhou & Chen, Table 3), for comparison:", "",
+               "| case | hip flexion | hip extension | hip abduction | hip rotation | knee extension |",
+               "|---|---|---|---|---|---|"]
+        md += [f"| {c} | " + " | ".join(f"{v}" for v in vals) + " |" for c, vals in paper.items()]
+    return "\n".join(md) + "\n", "\n".join(rows_csv) + "\n"
+
+
+PAPER_TABLE3 = {"noexo": (101, 154, 106, 48, 243), "passive": (140, 203, 171, 67, 347),
+                "mic": (122, 188, 145, 63, 350), "mac": (70, 95, 107, 58, 176)}
 
 
 def cycle_percent(t):
@@ -95,3 +150,16 @@ def figures(out, subject, results):
             acts[k][case] = v
     plot_panels(out / "torques.png", x, torques, "Left hip and knee joint torques", "torque (Nm)", ncols=2)
     plot_panels(out / "activations.png", x, acts, "Left leg muscle activations", "activation")
+    plot_panels(out / "knee_jrf.png", x, {"left knee axial force (compression < 0)": {
+        c: np.asarray(r["knee_jrf"]) for c, r in results.items()}}, "Knee joint reaction force", "force (N)",
+        ncols=1)
+    exo = {c: r["exo"] for c, r in results.items() if r.get("exo") is not None}
+    if exo:
+        for seg in ("femur", "tibia"):
+            k = STRAPS.index(f"{seg}_l")
+            panels = {a: {c: np.asarray(e.strap)[:, k, i] for c, e in exo.items()} for i, a in enumerate(AXES)}
+            plot_panels(out / f"strap_{seg}.png", x, panels, f"Left {seg} strap force on the exo (segment frame)",
+                        "force (N)")
+        panels = {a: {c: np.asarray(e.actuator)[:, ACTUATORS.index(f"{a}_l")] for c, e in exo.items()}
+                  for a in ("pelvis", "hip", "knee")}
+        plot_panels(out / "actuators.png", x, panels, "Left actuator forces (pull +)", "force (N)")
