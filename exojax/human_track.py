@@ -18,7 +18,7 @@ from exojax.kinematics import projection, to_mujoco
 
 ID_DISABLE = (mujoco.mjtDisableBit.mjDSBL_CONSTRAINT | mujoco.mjtDisableBit.mjDSBL_EQUALITY
               | mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_SPRING | mujoco.mjtDisableBit.mjDSBL_DAMPER
-              | mujoco.mjtDisableBit.mjDSBL_LIMIT)
+              | mujoco.mjtDisableBit.mjDSBL_LIMIT | mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 # bodies that take external loads: feet (GRF), root (load support), thighs and shanks (straps)
@@ -107,6 +107,7 @@ def build_track(human, time, q, qd, qdd):
     shanks = [_subtree(m, human.body(f"tibia_{s}")) for s in SIDES]
     root = human.body("Full Body")
     moment = np.zeros((nu, nv))
+    scratch = mujoco.MjData(m)
     try:
         for t in range(T):
             d.qpos[:], d.qvel[:], d.qacc[:] = qpos[t], qvel[t], qacc[t]
@@ -145,7 +146,7 @@ def build_track(human, time, q, qd, qdd):
             out["xpos"][t], out["xmat"][t] = d.xpos, d.xmat.reshape(nb, 3, 3)
             out["com"][t] = d.subtree_com[0]
             for k, s in enumerate(SIDES):
-                out["mdir"][t, k] = _subtree_pull(m, d, human.body(f"tibia_{s}"))
+                out["mdir"][t, k] = _subtree_pull(m, d, scratch, human.body(f"tibia_{s}"))
     finally:
         m.opt.disableflags = saved
     proj = lambda J: np.einsum("tnv,tkiv->tkin", P, J)  # noqa: E731
@@ -169,13 +170,13 @@ def _subtree(m, root):
     return out
 
 
-def _subtree_pull(m, d, body, h=1e-6):
+def _subtree_pull(m, d, scratch, body, h=1e-6):
     """(M, 3) force each muscle exerts per newton of tension on the subtree of ``body``:
     -dL/d(rigid translation of the subtree), by central differences of the path lengths."""
     R_parent = d.xmat[m.body_parentid[body]].reshape(3, 3)
     pos0 = m.body_pos[body].copy()
+    tendon = m.actuator_trnid[:, 0]     # MyoLeg muscles act through tendons, gear 1
     grad = np.zeros((m.nu, 3))
-    scratch = mujoco.MjData(m)
     scratch.qpos[:] = d.qpos
     try:
         for i in range(3):
@@ -183,10 +184,8 @@ def _subtree_pull(m, d, body, h=1e-6):
             for sgn in (1.0, -1.0):
                 m.body_pos[body] = pos0 + sgn * h * R_parent[i]   # world direction i, in the parent frame
                 mujoco.mj_kinematics(m, scratch)
-                mujoco.mj_comPos(m, scratch)
                 mujoco.mj_tendon(m, scratch)
-                mujoco.mj_transmission(m, scratch)
-                lens.append(scratch.actuator_length.copy())
+                lens.append(scratch.ten_length[tendon] * m.actuator_gear[:, 0])
             grad[:, i] = (lens[0] - lens[1]) / (2 * h)
     finally:
         m.body_pos[body] = pos0

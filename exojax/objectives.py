@@ -1,0 +1,37 @@
+"""Differentiable design objectives: smooth peak muscle activation of a case (for jax.grad)."""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from exojax.hybrid import simulate
+from exojax.metrics import PAPER_MUSCLES
+from exojax.recruitment import recruit, smooth_max
+
+
+def activation_objective(study, controller, muscles=("bfsh", "glmax", "recfem"), temperature=0.02,
+                         frames=None):
+    """f(design) -> smooth max over time and the named muscle groups of the activation.
+
+    frames: slice of the simulated frames that enter the objective (default: the reported cycle).
+    Pure in the design, so ``jax.grad(f)`` gives design sensitivities through the whole chain:
+    hybrid simulation, controller least squares and static optimization.
+    """
+    sub, st, inputs, dt = study.subject, study.static, study.inputs, study.dt
+    frames = sub.cycle if frames is None else frames
+    tr, idx = sub.track, sub.so_coords
+    fmax = tr.fmax if study.force_velocity else tr.fmax_isometric
+    R = jnp.asarray(tr.moment_arm[frames][:, idx])
+    F = jnp.asarray(fmax[frames])
+    fp = jnp.asarray(tr.fpassive[frames])
+    cols = np.array([sub.human.muscles.index(m) for g in muscles for m in PAPER_MUSCLES[g]])
+    stop = frames.stop if frames.stop is not None else len(tr.time)
+    inputs = jax.tree_util.tree_map(lambda a: a[:stop], inputs)
+    start = frames.start or 0
+
+    def f(design):
+        out = simulate(design, st, inputs, controller, dt)
+        so = recruit(out.tau[start:][:, idx], R, F, fp)
+        return smooth_max(so.activation[:, cols].reshape(-1), temperature)
+    return f
