@@ -149,14 +149,30 @@ def _exo_kinematics(mx, qpos, qvel):
     return _Exo(mjx.full_m(mx, d), d.qfrc_bias, d.xpos, d.xmat, d)
 
 
+def _ancestor_dofs(mx, body):
+    """Static mask of the DOFs that move ``body`` (its own and its ancestors')."""
+    parent = np.asarray(mx.body_parentid)
+    chain, b = set(), body
+    while b > 0:
+        chain.add(b)
+        b = int(parent[b])
+    return np.isin(np.asarray(mx.dof_bodyid), list(chain)).astype(float)
+
+
+def _jac(mx, d, point, body):
+    """(nv, 3) translational Jacobian of a point on ``body`` (static index), as mjx.jac."""
+    offset = point - d.subtree_com[int(np.asarray(mx.body_rootid)[body])]
+    jacp = d.cdof[:, 3:] + jnp.cross(d.cdof[:, :3], offset)
+    return jacp * _ancestor_dofs(mx, body)[:, None]
+
+
 def _actuator_arms(mx, ex, acts):
     """M_A (6, 6): exo-joint torque per newton of actuator pull, and actuator lengths."""
     cols, lens = [], []
     for (i, pa, j, pb) in acts:
         a = ex.xpos[i] + ex.xmat[i] @ pa
         b = ex.xpos[j] + ex.xmat[j] @ pb
-        Ja, _ = mjx.jac(mx, ex.data, a, i)
-        Jb, _ = mjx.jac(mx, ex.data, b, j)
+        Ja, Jb = _jac(mx, ex.data, a, i), _jac(mx, ex.data, b, j)
         L = jnp.linalg.norm(b - a)
         u = (b - a) / L
         cols.append((Ja - Jb) @ u)
@@ -193,7 +209,7 @@ def _strap_terms(design, x, ex, mx, sites, exo_sites):
         v_h = v0 + jnp.cross(w, p_h - x.body_pos[kb])
         b = STRAP_EXO_BODY[name]
         p_e = ex.xpos[b] + ex.xmat[b] @ exo_sites[k]
-        J, _ = mjx.jac(mx, ex.data, p_e, b)
+        J = _jac(mx, ex.data, p_e, b)
         v_e = J.T @ ex.data.qvel
         rel, rate = displacement(R, p_h, p_e, w, v_h, v_e)
         st = design["strap"][seg]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-_STEPS = jnp.array([1.0, 0.5, 0.25, 0.1, 0.01])
+_STEPS = jnp.array([1.0, 0.5, 0.1])
 
 
 def _reduced_solve(H, r, x, free):
@@ -22,7 +22,7 @@ def _reduced_solve(H, r, x, free):
     return jnp.linalg.solve(Hm, rhs)
 
 
-def box_lsq(A, b, lo, hi, ridge=1e-9, iters=12):
+def box_lsq(A, b, lo, hi, ridge=1e-9, iters=6):
     n = A.shape[-1]
     AtA = A.T @ A
     H = AtA + ridge * jnp.trace(AtA) / n * jnp.eye(n)
@@ -41,8 +41,9 @@ def box_lsq(A, b, lo, hi, ridge=1e-9, iters=12):
         best = cands[jnp.argmin(jax.vmap(cost)(cands))]
         return jnp.where(cost(best) <= cost(x), best, x), None
 
-    x0 = jnp.clip(jnp.linalg.solve(Hs, rs), los, his)
-    x, _ = jax.lax.scan(body, x0, None, length=iters)
+    x = jnp.clip(jnp.linalg.solve(Hs, rs), los, his)
+    for _ in range(iters):      # unrolled: a few iterations of a tiny problem fuse well
+        x, _ = body(x, None)
     at_lo = x <= lo + 1e-9 * (hi - lo)
     at_hi = x >= hi - 1e-9 * (hi - lo)
     xb = jnp.where(at_lo, lo, jnp.where(at_hi, hi, x))
