@@ -18,7 +18,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_human.py
+	cd benchmarks && ../$(BIN)/python bench_human.py && ../$(BIN)/python bench_exo.py
 
 clean:
 	rm -rf results .pytest_cache
