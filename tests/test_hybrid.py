@@ -104,3 +104,22 @@ def test_step_matches_coupled_mujoco_model(setup, step_fn):
         np.testing.assert_allclose(ours[6:], ref[6:], rtol=1e-6, atol=1e-6 * scale)
         # what the ground does not supply stays at the root, as the step reports it
         np.testing.assert_allclose(ours[:3], np.asarray(out.residual[:3]), atol=1e-6 * scale)
+
+
+def test_massless_unstrapped_exo_reproduces_noexo(setup):
+    """Exo masses and strap constants driven to zero: passive == noexo to 1e-6."""
+    from exojax.design import apply_overrides
+    from exojax.hybrid import simulate
+    from exojax.pipeline import human_loads
+    subject, study, inputs, design = setup
+    tiny = {"mass": {p: 1e-9 for p in ("load_support", "pelvis", "femur", "tibia")},
+            "inertia": {p: [1e-12] * 3 for p in ("load_support", "pelvis", "femur", "tibia")},
+            "strap": {s: {"k": [0.0] * 3, "c": [0.0] * 3} for s in ("femur", "tibia")}}
+    d0 = apply_overrides(design, tiny)
+    out = jax.jit(lambda d, x: simulate(d, study.static, x, "passive", 0.001))(d0, inputs)
+    grf, tau = human_loads(subject)
+    ref = np.asarray(tau)[:N_FRAMES]
+    scale = np.abs(ref[:, 6:]).max()
+    np.testing.assert_allclose(np.asarray(out.tau)[:, 6:], ref[:, 6:], rtol=0, atol=1e-6 * scale)
+    fz = np.asarray(grf.force)[:N_FRAMES]
+    np.testing.assert_allclose(np.asarray(out.grf_force), fz, rtol=0, atol=1e-6 * np.abs(fz).max())
