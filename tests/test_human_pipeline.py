@@ -94,3 +94,31 @@ def test_inverse_dynamics_with_predicted_grf(subject, reference_id):
     for name, (r, ratio) in _compare(subject, reference_id, False).items():
         assert r >= (0.9 if name.startswith("knee") else 0.8), (name, r)
         assert 0.75 <= ratio <= 1.25, (name, ratio)
+
+
+@pytest.fixture(scope="module")
+def recruitment(subject):
+    from exojax.pipeline import run_noexo
+    return {fv: run_noexo(subject, force_velocity=fv)["recruitment"] for fv in (True, False)}
+
+
+def test_static_optimization_bounds_and_timing(subject, recruitment):
+    from exojax.metrics import muscle_groups
+    for so in recruitment.values():
+        a = np.asarray(so.activation)
+        assert a.min() >= -1e-12 and a.max() <= 1 + 1e-12
+        g = muscle_groups(subject.human, a)
+        pct = 100 * np.arange(len(a)) / (len(a) - 1)       # left strike at 0 %
+        assert pct[np.argmax(g["vaslat"])] < 30 and pct[np.argmax(g["vasmed"])] < 30   # early stance
+        assert pct[np.argmax(g["bflh"])] > 70                                         # late swing
+
+
+def test_static_optimization_residuals(subject, recruitment):
+    """Isometric capacity (F0*FL): |C| < 2 % of the peak joint torque at >= 95 % of frames. With
+    the rigid-tendon force-velocity effect the plantarflexors fall short in push-off (reported)."""
+    from exojax.pipeline import human_loads
+    _, tau = human_loads(subject)
+    peak = np.abs(np.asarray(tau)[:, subject.so_coords]).max()
+    ok = lambda so: np.mean(np.all(np.abs(np.asarray(so.residual)) < 0.02 * peak, axis=1))  # noqa: E731
+    assert ok(recruitment[False]) >= 0.95
+    assert ok(recruitment[True]) >= 0.7

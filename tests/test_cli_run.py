@@ -1,0 +1,41 @@
+"""End-to-end `exojax run` (noexo) on the default motion and on the shared subject."""
+import json
+
+import pytest
+
+from conftest import SUBJECT19, needs_shared
+from exojax.cli import main
+from exojax.io.opensim import read_table
+
+TABLE3 = {"hip_flexion", "hip_extension", "hip_abduction", "hip_rotation", "knee_extension"}
+
+
+def test_default_motion_noexo(tmp_path):
+    out = tmp_path / "res"
+    assert main(["run", "--case", "noexo", "--out", str(out), "--dt", "0.002"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    c = s["cases"]["noexo"]
+    assert set(c["peak_torque_Nm"]) == TABLE3
+    assert set(c["peak_grf_N"]) == {"vertical", "fore_aft", "lateral"}
+    assert set(c["peak_activation"]) == {"bflh", "bfsh", "glmax", "recfem", "vaslat", "vasmed"}
+    assert 2.0 < c["peak_grf_N"]["vertical"] / (9.81 * s["subject"]["mass_kg"]) < 3.5
+    tq = read_table(out / "noexo_torques.sto")
+    assert "hip_flexion_r_moment" in tq.columns and "knee_angle_l_moment" in tq.columns
+    assert len(read_table(out / "noexo_activations.sto").columns) == 80
+    for png in ("grf.png", "torques.png", "activations.png"):
+        assert (out / png).stat().st_size > 10_000
+
+
+@needs_shared
+@pytest.mark.shared
+def test_subject19_with_measured_grf(tmp_path):
+    out = tmp_path / "res"
+    args = ["run", "--case", "noexo", "--motion", str(SUBJECT19 / "IK" / "run400_ik.mot"),
+            "--grf", str(SUBJECT19 / "ID" / "run400_grf.mot"), "--model", str(SUBJECT19 / "Models" / "final.osim"),
+            "--dt", "0.004", "--out", str(out)]
+    assert main(args + ["--use-measured-grf"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["subject"]["mass_kg"] == pytest.approx(66.24, abs=0.01)
+    v = s["validation"]["grf"]
+    assert v["vertical"]["r"] > 0.99 and v["fore_aft"]["r"] > 0.95
+    assert s["motion"]["grf"] == "measured"
