@@ -40,13 +40,21 @@ def default_design():
             "tibia_com": f(0.0, -0.35, 0.0),   # y as a fraction of the human tibia length
         },
         # strap points on the human segment axis (segment frame; y as a fraction of segment length):
-    # a cuff transmits its load to the bone axis, so fore-aft loads make no axial-rotation torque
-        "strap_site": {"femur": f(0.0, -0.55, 0.0), "tibia": f(0.0, -0.30, 0.0)},
+        # a cuff transmits its load to the bone axis, so fore-aft loads make no axial-rotation
+        # torque. Distal thigh and lower shank cuffs (~8 cm above the knee / ankle centres): the
+        # knee is assisted through the tibia strap alone, so its lever arm about the knee sets
+        # the fore-aft force a knee torque needs, and the femur strap's lever about the hip the
+        # force that balances that force's hip moment (at 0.55 / 0.30 the MAC knee assist needed
+        # ~2-3x the paper's 838 N femur / ~500 N tibia strap forces).
+        "strap_site": {"femur": f(0.0, -0.80, 0.0), "tibia": f(0.0, -0.80, 0.0)},
         # actuator end points in the parent / child part frames (relative to the joint spanned)
         "actuator_site": {
             "pelvis": {"parent": f(0.0, 0.10, -0.10), "child": f(0.0, 0.10, 0.0)},  # load support -> exo-pelvis
             "hip": {"parent": f(0.10, 0.02, 0.0), "child": f(0.06, -0.20, 0.0)},     # exo-pelvis -> exo-femur
-            "knee": {"parent": f(-0.07, 0.22, 0.0), "child": f(-0.07, -0.12, 0.0)},  # exo-femur -> exo-tibia
+            # exo-femur -> exo-tibia, behind the knee: moment arm 0.07 m at 20 deg flexion, 0.10 at
+            # 40, 0.17 at 100-120, 0.13 at 140 (running swing reaches ~140 deg; with the child point
+            # at (-0.07, -0.12) the line of action crossed the knee axis at 133 deg)
+            "knee": {"parent": f(-0.06, 0.24, 0.0), "child": f(-0.025, -0.17, 0.0)},
         },
         "actuator_limit": f(4000.0),
     }

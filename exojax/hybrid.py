@@ -44,6 +44,7 @@ class Inputs(NamedTuple):
     foot_xy: jnp.ndarray       # (T, 2, 2)
     exo_q: jnp.ndarray         # (T, 6) human angles mapped onto the exo joints (initial state)
     exo_qd: jnp.ndarray        # (T, 6)
+    exo_qdd: jnp.ndarray       # (T, 6) the human joint accelerations the exo joints follow
 
 
 class Static(NamedTuple):
@@ -87,11 +88,12 @@ def make_inputs(subject, start=0, stop=None):
     jm = exo_joint_map(h)
     qind = np.concatenate([np.zeros((len(tr.time), 6)), tr.qpos[:, h.coord_qpos]], 1)
     vind = np.concatenate([tr.qvel[:, :6], tr.qvel[:, h.coord_dof]], 1)
+    aind = np.concatenate([tr.qacc[:, :6], tr.qacc[:, h.coord_dof]], 1)
     arr = lambda x: jnp.asarray(np.asarray(x)[sl])  # noqa: E731
     return Inputs(arr(tr.qpos[:, :7]), arr(tr.qvel[:, :6]), arr(tr.qacc[:, :6]), arr(tr.wrench),
                   arr(tr.tau_free), arr(tr.body_pos), arr(tr.body_vel), arr(tr.body_jacp),
                   arr(tr.body_jacr), arr(tr.xmat[:, ids]), arr(subject.contact),
-                  arr(foot_points(tr)), arr(qind[:, jm]), arr(vind[:, jm]))
+                  arr(foot_points(tr)), arr(qind[:, jm]), arr(vind[:, jm]), arr(aind[:, jm]))
 
 
 def make_static(subject, mx):
@@ -250,9 +252,11 @@ def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x
     a_b = x.root_qacc
     M, bias = ex.M, ex.bias
 
-    def dynamics(F_A):
-        tau_e = M_A @ F_A + tau_S[6:]
-        a_e = jnp.linalg.solve(M[6:, 6:], tau_e - bias[6:] - M[6:, :6] @ a_b)
+    def dynamics(F_A, a_e=None):
+        """Exo accelerations (from F_A, or a_e given), GRF, human torques, load-support wrench."""
+        if a_e is None:
+            tau_e = M_A @ F_A + tau_S[6:]
+            a_e = jnp.linalg.solve(M[6:, 6:], tau_e - bias[6:] - M[6:, :6] @ a_b)
         tau_b = M[:6, :6] @ a_b + M[:6, 6:] @ a_e + bias[:6] - tau_S[:6]
         R_root = ex.xmat[1]
         F = tau_b[:3]
@@ -261,8 +265,10 @@ def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x
         return a_e, grf, tau, jnp.concatenate([-F, -Mo])
 
     if FA is None:
-        FA = actuator_forces(controller, design, static, M_A, M_SE, f, lambda: dynamics(jnp.zeros(6))[2],
-                             lambda: _human_arms(static, x, ph))
+        # human torques for the controller: the exo carried along the human's joint motion, with
+        # the current strap forces (not F_A = 0, whose exo accelerations are fictitious)
+        FA = actuator_forces(controller, design, static, M_A, M_SE, f,
+                             lambda: dynamics(None, x.exo_qdd)[2], lambda: _human_arms(static, x, ph))
     a_e, grf, tau, ls = dynamics(FA)
     out = StepOut(tau, grf.force[0], grf.cop[0], grf.free_moment[0], grf.moment[0], grf.residual[0],
                   f, -Fw, FA, q_e, v_e, a_e, ls)

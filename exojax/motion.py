@@ -56,7 +56,7 @@ class Motion:
         """Uniform times on [start, end) (defaults: the gait cycle) with step dt."""
         start = self.cycle[0] if start is None else start
         end = self.cycle[1] if end is None else end
-        n = int(np.floor((end - start) / dt + 1e-9)) + 1
+        n = int(np.ceil((end - start) / dt - 1e-9))   # the next cycle's strike is not included
         return start + dt * np.arange(n)
 
     def evaluate(self, t):
