@@ -3,6 +3,9 @@
 Usage: python benchmarks/bench_recruitment.py  (M=80 muscles, J=14 coordinates)
 The persistent compile cache is disabled here so compile times are honest.
 """
+import atexit
+import shutil
+import tempfile
 import time
 
 import exojax  # noqa: F401  (x64)
@@ -12,7 +15,10 @@ import numpy as np
 
 from exojax.recruitment import _recruit
 
-jax.config.update("jax_enable_compilation_cache", False)
+# fresh, empty persistent cache: compile times are honest on every run
+_cache = tempfile.mkdtemp(prefix="bench_recruitment_")
+atexit.register(shutil.rmtree, _cache, True)
+jax.config.update("jax_compilation_cache_dir", _cache)
 
 M, J, ITERS, W = 80, 14, 30, 100.0
 

@@ -57,6 +57,8 @@ def default_design():
             "knee": {"parent": f(-0.06, 0.24, 0.0), "child": f(-0.025, -0.17, 0.0)},
         },
         "actuator_limit": f(4000.0),
+        # first-order lag of the actuator force behind the controller's command (s); 0 = ideal
+        "actuator_time_constant": f(0.0),
     }
 
 
@@ -74,7 +76,7 @@ def check_design(design, source="design"):
         v = np.asarray(v)
         if not np.all(np.isfinite(v)):
             raise InputError(source, f"parameter '{name}' is not finite")
-        if (name.startswith(("mass.", "inertia.", "strap.")) or name == "actuator_limit") and np.any(v < 0):
+        if (name.startswith(("mass.", "inertia.", "strap.")) or name in ("actuator_limit", "actuator_time_constant")) and np.any(v < 0):
             raise InputError(source, f"parameter '{name}' must not be negative, got {v.tolist()}")
     if float(np.asarray(design["actuator_limit"])) <= 0:
         raise InputError(source, "parameter 'actuator_limit' must be positive")

@@ -241,8 +241,13 @@ def _human_side(static, x, Fw, ph, ls_F, ls_M):
     return grf, tau
 
 
-def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x, FA=None):
-    """One hybrid step at the state's time; FA overrides the controller (for cross-checks)."""
+def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x, FA=None,
+                FA_prev=None, lag=1.0):
+    """One hybrid step at the state's time; FA overrides the controller (for cross-checks).
+
+    With FA_prev, the actuators follow the controller's command through a first-order lag:
+    F_A = FA_prev + lag (command - FA_prev), lag = dt / (time constant + dt).
+    """
     q_e, v_e = state
     ex = _exo_kinematics(mx, jnp.concatenate([x.root_qpos, q_e]), jnp.concatenate([x.root_qvel, v_e]))
     f, Fw, ph, Je = _strap_terms(design, x, ex, mx, sites, exo_sites)
@@ -269,6 +274,8 @@ def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x
         # the current strap forces (not F_A = 0, whose exo accelerations are fictitious)
         FA = actuator_forces(controller, design, static, M_A, M_SE, f,
                              lambda: dynamics(None, x.exo_qdd)[2], lambda: _human_arms(static, x, ph))
+        if FA_prev is not None:
+            FA = FA_prev + lag * (FA - FA_prev)
     a_e, grf, tau, ls = dynamics(FA)
     out = StepOut(tau, grf.force[0], grf.cop[0], grf.free_moment[0], grf.moment[0], grf.residual[0],
                   f, -Fw, FA, q_e, v_e, a_e, ls)
@@ -293,12 +300,15 @@ def simulate(design, static, inputs, controller, dt):
     sites = strap_sites(design, static)
     x0 = jax.tree_util.tree_map(lambda a: a[0], inputs)
     state, exo_sites = initial_state(design, static, x0)
+    lag = dt / (design["actuator_time_constant"] + dt)
 
-    def step(state, x):
-        out, a_e = hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x)
+    def step(carry, x):
+        state, FA_prev = carry
+        out, a_e = hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x,
+                               FA_prev=FA_prev, lag=lag)
         q_e, v_e = state
         v_new = v_e + dt * a_e
-        return (q_e + dt * v_new, v_new), out
+        return ((q_e + dt * v_new, v_new), out.actuator), out
 
-    _, outs = jax.lax.scan(step, state, inputs)
+    _, outs = jax.lax.scan(step, (state, jnp.zeros(6)), inputs)
     return outs

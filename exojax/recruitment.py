@@ -9,45 +9,54 @@ activations). With B = R diag(fmax) and d = tau - R fp this is the bound
 constrained linear least-squares problem ||[I; sqrt(w) B] a - [0; sqrt(w) d]||^2.
 
 Forward solve (no gradients, fixed iteration count so it is jit / vmap /
-scan friendly): `iters` iterations in total, of which iters // 5 (at least one)
-are projected-Newton iterations and the rest interior-point iterations.
+scan friendly): `iters` iterations in total, the last iters // 5 (at least one)
+projected-Newton iterations, the rest interior-point iterations.
 
 * Mehrotra predictor-corrector primal-dual interior point for the box QP.
   Its Newton system (D + w B^T B) da = r with D diagonal is solved with the
   Woodbury identity, i.e. one J x J Cholesky of I/w + B D^{-1} B^T per
   iteration instead of an M x M one (J ~ 14 << M ~ 80); that matrix is >= I/w,
   so the factorisation never fails. Being a Newton method it is insensitive to
-  the bad scaling (w (R fmax)^2 ~ 1e6 vs 1) and its iteration count does not
-  depend on how many bounds are active. ~20 iterations reach ~1e-12 relative
-  cost on realistic problems.
+  the bad scaling (w (R fmax)^2 ~ 1e6 vs 1) and its iteration count hardly
+  depends on how many bounds are active. The iterates stay strictly inside
+  the box, so its divisions are safe (and never differentiated).
 * Projected Newton / active-set iterations (Bertsekas 1982) then identify the
-  active set exactly and land on the exact solution: variables within eps of a
-  bound with the gradient pushing outward are fixed, the Newton step is taken
-  on the free set ((I + w B_F^T B_F)^{-1} by the same Woodbury solve) and
-  projected onto the box, with a vectorised backtracking (cost of a few
-  candidate points, take the best). Started cold, projected Newton alone needs
-  40-60+ iterations on these problems (the projection wrecks the
-  ill-conditioned Newton steps), which is why the interior point goes first.
+  active set exactly and land on the exact solution. Candidates per iteration:
+  the Bertsekas projected arc P(a + t p) (variables within eps of a bound with
+  the gradient pushing outward fixed, Newton step on the free set, t = 1 ..
+  1/128), the longest feasible step along p, the reduced-KKT point for the
+  active-set guess {a - g/2 outside [0, 1]} (exact once the guess is right;
+  the shrinking Bertsekas eps alone is slow on nearly degenerate frames), and
+  a itself. The best by the exactly computed cost change is taken, so the
+  cost never increases. Projected Newton alone from a cold start needs 40-60+
+  iterations here (projection wrecks the ill-conditioned Newton steps), which
+  is why the interior point goes first.
+
+Measured on realistic random frames (M = 40/J = 7 and M = 80/J = 14, 10-30 %
+of frames beyond capacity with a = 1 and large residuals, ~40 % of the
+activations at a = 0; 10,000 frames): 18-20 total iterations reach 1e-10
+relative cost on every frame, 22 reach machine precision (cost ~1e-15,
+activations ~1e-14) on every frame. The default iters = 30 keeps a margin.
 
 Differentiation: implicit differentiation through the identified active set.
-After the stop_gradient'ed solve a*, one more Newton correction on the final
-free set F is built from the differentiable inputs:
+After the stop_gradient'ed solve a*, one Newton correction on the final free
+set F (0 < a* < 1) is built from the differentiable inputs:
 
-    a = a* + delta,   delta_F = -(H_FF)^{-1} g_F(a*; tau, R, fmax, fp),  delta_B = 0
+    a = a* + (delta - stop_gradient(delta)),
+    delta_F = -H_FF^{-1} g_F(a*; tau, R, fmax, fp, w),   delta_B = 0
 
-with H_FF (its Cholesky factor) held constant. At the optimum g_F(a*) = 0, so
-the value is unchanged (the step only refines a* further), while the derivative
-is da_F = -H_FF^{-1} dg_F, exactly the implicit-function-theorem derivative of
-the reduced KKT system on F with the bounded variables fixed at their bounds.
-This is exact wherever the active set is locally constant (checked against
-central finite differences in tests/test_recruitment.py), costs one extra
-J x J solve in the backward pass, and needs no custom_vjp.
+with H_FF (the Woodbury factor) held constant. The value is exactly a*, the
+derivative is da_F = -H_FF^{-1} dg_F, da_B = 0: the implicit-function-theorem
+derivative of the reduced KKT system on F with the bounded variables fixed at
+their bounds. It is exact wherever the active set is locally constant (central
+finite differences agree to ~1e-9 relative, tests/test_recruitment.py), costs
+one extra J x J solve, and needs no custom_vjp. At a switching point (a free
+variable reaching a bound) the true derivative jumps; this gives one side.
 """
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.linalg import cho_factor, cho_solve
 
 import exojax  # noqa: F401  (x64 + compile cache)
 
@@ -69,21 +78,40 @@ def smooth_max(x, temperature, axis=None):
     return temperature * jax.nn.logsumexp(x / temperature, axis=axis)
 
 
-def _cost(a, B, d, w):
-    c = d - B @ a
-    return a @ a + w * (c @ c)
-
-
 def _half_grad(a, B, d, w):
     # half the cost gradient: Q a + c with Q = I + w B^T B, c = -w B^T d
     return a - w * (B.T @ (d - B @ a))
 
 
+def _cholesky(K):
+    """Cholesky of a small SPD matrix in plain jnp ops (loop over columns).
+
+    Used instead of the LAPACK custom call: several independent batched
+    cholesky custom calls in one XLA CPU program intermittently deadlock the
+    runtime (jax 0.10.2). Columns not yet computed are zero, so the full
+    matvecs below only pick up the finished ones."""
+    n = K.shape[0]
+    idx = jnp.arange(n)
+
+    def col(j, L):
+        v = K[:, j] - L @ L[j]
+        return L.at[:, j].set(jnp.where(idx >= j, v, 0.0) / jnp.sqrt(jnp.maximum(v[j], 1e-300)))
+
+    return jax.lax.fori_loop(0, n, col, jnp.zeros_like(K))
+
+
+def _cho_solve(L, r):
+    n = L.shape[0]
+    y = jax.lax.fori_loop(0, n, lambda j, y: y.at[j].set((r[j] - L[j] @ y) / L[j, j]), jnp.zeros_like(r))
+    return jax.lax.fori_loop(0, n, lambda i, x: x.at[n - 1 - i].set(
+        (y[n - 1 - i] - L[:, n - 1 - i] @ x) / L[n - 1 - i, n - 1 - i]), jnp.zeros_like(r))
+
+
 def _woodbury(B, dinv, w):
     """r -> (diag(1/dinv) + w B^T B)^{-1} r via one J x J Cholesky."""
     BD = B * dinv
-    fac = cho_factor(BD @ B.T + jnp.eye(B.shape[0]) / w)
-    return lambda r: dinv * r - BD.T @ cho_solve(fac, BD @ r)
+    L = _cholesky(BD @ B.T + jnp.eye(B.shape[0]) / w)
+    return lambda r: dinv * r - BD.T @ _cho_solve(L, BD @ r)
 
 
 def _newton_inverse(B, free, w):

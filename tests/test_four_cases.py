@@ -46,13 +46,34 @@ def _check_passive_and_mic(s):
     assert mic["peak_knee_jrf_N"] > n["peak_knee_jrf_N"]
 
 
+def _check_mac(s):
+    n, p, mac = s["noexo"], s["passive"], s["mac"]
+    for k in ("knee_extension", "hip_flexion", "hip_extension"):
+        assert mac["peak_torque_Nm"][k] < n["peak_torque_Nm"][k], k
+        assert mac["peak_torque_Nm"][k] < 0.7 * p["peak_torque_Nm"][k], k
+    assert mac["peak_activation"]["bfsh"] < n["peak_activation"]["bfsh"]
+    # sane interaction forces (paper: femur fore-aft strap ~840 N)
+    assert max(v["fore_aft"] for v in mac["peak_strap_force_N"].values()) < 1500.0
+
+
 def test_default_motion_passive_and_mic_pattern(default_cases):
     _check_passive_and_mic(default_cases[1])
+
+
+def test_default_motion_mac_pattern(default_cases):
+    _check_mac(default_cases[1])
 
 
 @needs_shared
 def test_subject19_passive_and_mic_pattern(subject19_cases):
     _check_passive_and_mic(subject19_cases[1])
+
+
+@needs_shared
+def test_subject19_mac_pattern(subject19_cases):
+    s = subject19_cases[1]
+    _check_mac(s)
+    assert s["mac"]["peak_activation"]["recfem"] < s["noexo"]["peak_activation"]["recfem"]
 
 
 def test_actuators_within_limits(default_cases):
