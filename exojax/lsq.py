@@ -1,8 +1,9 @@
 """Small bound-constrained least squares, differentiable (controllers' actuator forces).
 
-min_x ||A x - b||^2 + ridge ||x||^2,  lo <= x <= hi. Forward: fixed-iteration projected Newton
-(active set from bounds and gradient signs, exact Newton step on the free set, projection, best
-of a few step lengths), under stop_gradient. Derivative: one more solve of the reduced normal
+min_x ||A x - b||^2 + ridge ||x||^2,  lo <= x <= hi. Forward: projected Newton from the clipped
+unconstrained solution (active set from bounds and gradient signs, exact Newton step on the free
+set, projection, best of a few step lengths) until it stops moving (at most ``iters``), under
+stop_gradient. Derivative: one more solve of the reduced normal
 equations on the final active set, built from the differentiable inputs (implicit function
 theorem; exact wherever the active set is locally constant).
 """
@@ -22,7 +23,7 @@ def _reduced_solve(H, r, x, free):
     return jnp.linalg.solve(Hm, rhs)
 
 
-def box_lsq(A, b, lo, hi, ridge=1e-9, iters=6):
+def box_lsq(A, b, lo, hi, ridge=1e-9, iters=12):
     n = A.shape[-1]
     AtA = A.T @ A
     H = AtA + ridge * jnp.trace(AtA) / n * jnp.eye(n)
@@ -41,9 +42,16 @@ def box_lsq(A, b, lo, hi, ridge=1e-9, iters=6):
         best = cands[jnp.argmin(jax.vmap(cost)(cands))]
         return jnp.where(cost(best) <= cost(x), best, x), None
 
+    def cond(c):
+        x, x_old, i = c
+        return (i < iters) & jnp.any(jnp.abs(x - x_old) > 1e-12 * (his - los))
+
+    def loop(c):
+        x, _, i = c
+        return body(x, None)[0], x, i + 1
+
     x = jnp.clip(jnp.linalg.solve(Hs, rs), los, his)
-    for _ in range(iters):      # unrolled: a few iterations of a tiny problem fuse well
-        x, _ = body(x, None)
+    x, _, _ = jax.lax.while_loop(cond, loop, (body(x, None)[0], x, 1))
     at_lo = x <= lo + 1e-9 * (hi - lo)
     at_hi = x >= hi - 1e-9 * (hi - lo)
     xb = jnp.where(at_lo, lo, jnp.where(at_hi, hi, x))
