@@ -10,7 +10,6 @@ import warnings
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 import exojax  # noqa: F401
 from _timing import timed

@@ -11,7 +11,6 @@ import time
 import exojax  # noqa: F401  (x64)
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from exojax.recruitment import _recruit
 
@@ -24,19 +23,8 @@ M, J, ITERS, W = 80, 14, 30, 100.0
 
 
 def make_problem(T, seed=0):
-    rng = np.random.default_rng(seed)
-    R0 = np.zeros((J, M))
-    for m in range(M):
-        js = rng.choice(J, size=rng.integers(1, 3), replace=False)
-        R0[js, m] = rng.choice([-1, 1], size=js.size) * rng.uniform(0.005, 0.05, size=js.size)
-    R = R0[None] * (1 + 0.2 * rng.standard_normal((T, J, M)))
-    F0 = rng.uniform(200, 4000, M)
-    fmax = F0[None] * rng.uniform(0.3, 1.3, (T, M))
-    fp = F0[None] * np.where(rng.random((T, M)) < 0.3, rng.uniform(0, 0.05, (T, M)), 0.0)
-    a = np.where(rng.random((T, M)) < 0.5, rng.uniform(0, 0.6, (T, M)), 0.0)
-    tau = np.einsum("tjm,tm->tj", R, a * fmax + fp) + 10 * rng.standard_normal((T, J))
-    tau[: T // 10] *= 4.0   # 10 % of frames beyond capacity
-    return tuple(jnp.asarray(x) for x in (tau, R, fmax, fp))
+    from exojax.synthetic import make_problem as synthetic
+    return tuple(jnp.asarray(x) for x in synthetic(seed, T, M, J, sat_frames=T // 10))
 
 
 def forward(tau, R, fmax, fp):

@@ -101,7 +101,8 @@ def exo_mjmodel():
     return build_exo_spec().compile()
 
 
-def _mirror(v, sg):
+def mirror(v, sg):
+    """Right-side point -> side with sign sg (+1 right, -1 left): z mirrored."""
     return v * jnp.array([1.0, 1.0, sg])
 
 
@@ -112,16 +113,16 @@ def exo_geometry(design, fit):
     for s in SIDES:
         sg = SIDE_SIGN[s]
         hip, knee = jnp.asarray(fit.hip[s]), jnp.asarray(fit.knee[s])
-        A = hip + _mirror(jnp.asarray(g["pelvis_hinge"]), sg)
+        A = hip + mirror(jnp.asarray(g["pelvis_hinge"]), sg)
         H = hip + jnp.array([0.0, 0.0, sg]) * g["hip_lateral"]
         L_h = jnp.linalg.norm(knee - hip)
         K = knee + (knee - hip) / L_h * g["femur_length"] + jnp.array([0.0, 0.0, sg]) * g["knee_lateral"]
         L_f = jnp.linalg.norm(K - H)
         fc, tc = jnp.asarray(g["femur_com"]), jnp.asarray(g["tibia_com"])
         out[s] = {"A": A, "H": H, "K": K, "femur_length": L_f,
-                  "pelvis_com": _mirror(jnp.asarray(g["pelvis_com"]), sg),
-                  "femur_com": _mirror(fc * jnp.array([1.0, L_f, 1.0]), sg),
-                  "tibia_com": _mirror(tc * jnp.array([1.0, fit.tibia_length[s], 1.0]), sg)}
+                  "pelvis_com": mirror(jnp.asarray(g["pelvis_com"]), sg),
+                  "femur_com": mirror(fc * jnp.array([1.0, L_f, 1.0]), sg),
+                  "tibia_com": mirror(tc * jnp.array([1.0, fit.tibia_length[s], 1.0]), sg)}
     return out
 
 
@@ -162,7 +163,7 @@ def actuator_points(design, fit):
     for k, s in enumerate(SIDES):
         sg, gp = SIDE_SIGN[s], geo[s]
         ip, if_, it = 2 + 3 * k, 3 + 3 * k, 4 + 3 * k
-        mir = lambda v: _mirror(jnp.asarray(v), sg)  # noqa: E731
+        mir = lambda v: mirror(jnp.asarray(v), sg)  # noqa: E731
         out.append((1, R @ (gp["A"] + mir(sites["pelvis"]["parent"])), ip, mir(sites["pelvis"]["child"])))
         out.append((ip, gp["H"] - gp["A"] + mir(sites["hip"]["parent"]), if_, mir(sites["hip"]["child"])))
         out.append((if_, gp["K"] - gp["H"] + mir(sites["knee"]["parent"]), it, mir(sites["knee"]["child"])))

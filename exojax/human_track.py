@@ -103,7 +103,6 @@ def build_track(human, time, q, qd, qdd):
         foot_low=(T, 2), foot_x=(T, 2), moment=(T, nu, nv), length=(T, nu), mvel=(T, nu),
         fmax=(T, nu), fiso=(T, nu), fp=(T, nu), xpos=(T, nb, 3), xmat=(T, nb, 3, 3), com=(T, 3)).items()}
     loads = [human.body(b) for b in LOAD_BODIES]
-    feet = loads[FEET]
     shanks = [_subtree(m, human.body(f"tibia_{s}")) for s in SIDES]
     root = human.body("Full Body")
     moment = np.zeros((nu, nv))

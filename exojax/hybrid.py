@@ -15,11 +15,11 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from exojax.exo_model import actuator_points, exo_arrays
+from exojax.controllers import actuator_forces
+from exojax.exo_model import SIDE_SIGN, actuator_points, exo_arrays, mirror
 from exojax.grf import predict_grf
 from exojax.human_model import SIDES
 from exojax.human_track import LOAD_BODIES
-from exojax.controllers import actuator_forces
 from exojax.straps import displacement, strap_force
 
 ROOT = LOAD_BODIES.index("Full Body")
@@ -108,17 +108,13 @@ def make_static(subject, mx):
     return Static(mx, fit, float(subject.ground_z), rows, seg)
 
 
-def _mirror(v, side):
-    return v * jnp.array([1.0, 1.0, 1.0 if side == "r" else -1.0])
-
-
 def strap_sites(design, static):
     """Human-side strap points in segment frames, STRAPS order."""
     out = []
     for name in STRAPS:
         seg, side = name.split("_")
         p = jnp.asarray(design["strap_site"][seg]) * jnp.array([1.0, static.seg_length[name], 1.0])
-        out.append(_mirror(p, side))
+        out.append(mirror(p, SIDE_SIGN[side]))
     return jnp.stack(out)
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from exojax.errors import InputError
-from exojax.human_model import (ARM_COORDS, LUMBAR_COORDS, PELVIS_COORDS, SIDES,
+from exojax.human_model import (PELVIS_COORDS, SIDES,
                                 independent_coordinates, leg_coordinates)
 from exojax.signal import lowpass
 

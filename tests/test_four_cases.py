@@ -1,7 +1,6 @@
 """The paper's four-case pattern (Section 3) on the default motion and on the shared subject."""
 import warnings
 
-import numpy as np
 import pytest
 
 from conftest import SUBJECT19, needs_shared
