@@ -36,7 +36,7 @@ def naive(study, n_steps, minimal):
     minimal=False: the model as built (equality constraints, joint limits, contacts);
     minimal=True: constraint, contact and passive computations disabled (the cheapest forward).
     """
-    from mujoco import mjx
+    from exojax._mjx import mjx
     from exojax.exo_model import coupled_mjmodel
     from exojax.human_track import ID_DISABLE
     sub = study.subject

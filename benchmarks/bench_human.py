@@ -33,7 +33,7 @@ def main():
     c_time = time.perf_counter() - t0
     print(f"HumanTrack, MuJoCo C: {len(t)} frames in {c_time:.2f} s ({1e3 * c_time / len(t):.2f} ms/frame)")
 
-    from mujoco import mjx
+    from exojax._mjx import mjx
     m = human.model
     saved = m.opt.disableflags
     m.opt.disableflags = saved | ID_DISABLE

@@ -56,6 +56,8 @@ def run(args):
         raise InputError("--use-measured-grf", "needs --grf with measured ground reaction forces")
     if args.use_measured_grf and any(c != "noexo" for c in cases):
         raise InputError("--use-measured-grf", "measured GRF only applies to the noexo case")
+    if not args.lead_in >= 0:
+        raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
     design = load_design(args.design)
     t0 = time.perf_counter()
     exo_cases = [c for c in cases if c != "noexo"]

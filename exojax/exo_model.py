@@ -78,7 +78,7 @@ def build_exo_spec(parent=None):
 def coupled_mjmodel(human, design):
     """One MjModel of human and exo (load support welded to the human's root), for cross-checks:
     human bodies and DOFs first, exo appended; exo numbers from ``exo_arrays``."""
-    from mujoco import mjx
+    from exojax._mjx import mjx
     from exojax.human_model import human_spec
     spec, _ = human_spec(human)
     build_exo_spec(spec.body("Full Body"))

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from mujoco import mjx
+from exojax._mjx import mjx
 
 from exojax.controllers import actuator_forces
 from exojax.exo_model import SIDE_SIGN, actuator_points, exo_arrays, mirror

@@ -17,7 +17,7 @@ class Study:
     """Everything shared by the cases of one subject: inputs, compiled simulators."""
 
     def __init__(self, subject, dt, force_velocity=True, use_measured=False):
-        from mujoco import mjx
+        from exojax._mjx import mjx
         from exojax.exo_model import exo_mjmodel
         self.subject, self.dt = subject, dt
         self.force_velocity, self.use_measured = force_velocity, use_measured
