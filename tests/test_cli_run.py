@@ -39,3 +39,24 @@ def test_subject19_with_measured_grf(tmp_path):
     v = s["validation"]["grf"]
     assert v["vertical"]["r"] > 0.99 and v["fore_aft"]["r"] > 0.95
     assert s["motion"]["grf"] == "measured"
+
+
+def test_degrees_file_gives_the_same_result(tmp_path):
+    """A motion written in degrees (inDegrees=yes) runs to the same torques as in radians."""
+    import numpy as np
+    from exojax.default_motion import default_motion
+    from exojax.io.opensim import is_translational, write_sto
+    tab = default_motion(n_cycles=3)
+    deg = tab.data.copy()
+    rot = [i for i, c in enumerate(tab.columns) if not is_translational(c)]
+    deg[:, rot] = np.degrees(deg[:, rot])
+    paths = {"rad": (tmp_path / "rad.mot", tab.data, False), "deg": (tmp_path / "deg.mot", deg, True)}
+    peaks = {}
+    for key, (p, data, in_deg) in paths.items():
+        write_sto(p, tab.time, tab.columns, data, name="Coordinates", in_degrees=in_deg)
+        out = tmp_path / key
+        assert main(["run", "--case", "noexo", "--motion", str(p), "--mass", "66", "--dt", "0.004",
+                     "--out", str(out)]) == 0
+        peaks[key] = json.loads((out / "summary.json").read_text())["cases"]["noexo"]["peak_torque_Nm"]
+    for k in TABLE3:
+        assert peaks["deg"][k] == pytest.approx(peaks["rad"][k], rel=1e-6)
