@@ -28,7 +28,7 @@ def progress(msg):
 class Subject:
     human: object
     motion: object
-    track: object         # HumanTrack over one gait cycle at step dt
+    track: object         # HumanTrack over the lead-in and one gait cycle, step dt
     contact: np.ndarray   # (T, 2) foot contact (r, l)
     ground_z: float
     measured: object      # measured GroundForces (world frame) on track times, or None

@@ -60,3 +60,21 @@ def test_degrees_file_gives_the_same_result(tmp_path):
         peaks[key] = json.loads((out / "summary.json").read_text())["cases"]["noexo"]["peak_torque_Nm"]
     for k in TABLE3:
         assert peaks["deg"][k] == pytest.approx(peaks["rad"][k], rel=1e-6)
+
+
+def test_default_motion_four_cases(tmp_path):
+    out = tmp_path / "four"
+    assert main(["run", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert list(s["cases"]) == ["noexo", "passive", "mic", "mac"]
+    for c in ("passive", "mic", "mac"):
+        r = s["cases"][c]
+        assert set(r["peak_strap_force_N"]) == {"femur_l", "tibia_l", "femur_r", "tibia_r"}
+        assert set(r["peak_actuator_force_N"]) == {"pelvis_l", "hip_l", "knee_l", "pelvis_r", "hip_r", "knee_r"}
+        assert r["peak_knee_jrf_N"] > 0
+        assert len(read_table(out / f"{c}_exo.sto").columns) == 12 + 6 + 6
+    md = (out / "table3.md").read_text()
+    assert "| mac |" in md and "Paper" in md
+    assert len((out / "table3.csv").read_text().splitlines()) == 5
+    for png in ("strap_femur.png", "strap_tibia.png", "actuators.png", "knee_jrf.png"):
+        assert (out / png).stat().st_size > 10_000
