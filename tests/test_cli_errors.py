@@ -87,3 +87,23 @@ def test_non_positive_mass(tmp_path, capsys, mass):
 def test_measured_grf_without_file(tmp_path, capsys):
     msg = _run(capsys, tmp_path, "--use-measured-grf")
     assert "--use-measured-grf" in msg
+
+
+def test_grf_without_a_complete_cycle(tmp_path, capsys):
+    """A GRF file with one left strike (shorter than the motion) is refused, naming the GRF file."""
+    from exojax.default_motion import default_motion
+    tab = default_motion(n_cycles=3)
+    m = tmp_path / "m.mot"
+    write_sto(m, tab.time, tab.columns, tab.data, name="Coordinates")
+    g = tmp_path / "g.mot"
+    t = np.arange(0, 0.9, 1 / 120.0)
+    fy = np.where((t % 0.67) < 0.22, 1500.0, 0.0)       # left strikes at 0 and 0.67 s
+    cols, data = [], []
+    for side in ("r", "l"):
+        for q in ("v", "p", "m"):
+            for ax in "xyz":
+                cols.append(f"ground_force_calcn_{side}_{q}{ax}")
+                data.append(fy if (side, q, ax) == ("l", "v", "y") else 0 * t)
+    write_sto(g, t, cols, np.stack(data, 1), name="GRF")
+    msg = _run(capsys, tmp_path, "--case", "noexo", "--motion", str(m), "--grf", str(g), "--mass", "66")
+    assert str(g) in msg and "gait cycle" in msg
