@@ -79,11 +79,10 @@ def coupled_mjmodel(human, design):
     """One MjModel of human and exo (load support welded to the human's root), for cross-checks:
     human bodies and DOFs first, exo appended; exo numbers from ``exo_arrays``."""
     from exojax._mjx import mjx
-    from exojax.human_model import human_spec
+    from exojax.human_model import compile_spec, human_spec
     spec, _ = human_spec(human)
     build_exo_spec(spec.body("Full Body"))
-    from exojax.human_model import _compile
-    m = _compile(spec)
+    m = compile_spec(spec)
     nb = human.model.nbody
     for f in ("body_mass", "body_inertia", "body_ipos", "body_iquat"):
         getattr(m, f)[:nb] = getattr(human.model, f)

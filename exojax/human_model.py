@@ -109,7 +109,8 @@ def _quiet_myolegs_spec():
         return myo_sim.load_spec("myolegs")
 
 
-def _compile(spec):
+def compile_spec(spec):
+    """Compile an MjSpec without myo-sim's empty-prefix warning."""
     with _quiet():
         return spec.compile()
 
@@ -219,7 +220,7 @@ def build_human(mass=None, osim=None, source="MyoLeg"):
     if mass is None and osim is None:
         raise InputError("--mass", "subject mass is required (give --mass KG or --model SUBJECT.osim)")
     spec, base_model, target = _build_spec(mass, osim)
-    model = _compile(spec)
+    model = compile_spec(spec)
     model.dof_armature[:] = 0.0   # prescribed-motion dynamics: no solver padding, no joint damping
     model.dof_damping[:] = 0.0
     ratio = target / float(model.body_mass.sum())   # exact subject mass, segment proportions kept
@@ -239,7 +240,7 @@ def human_spec(human):
 
 def _build_spec(mass, osim):
     spec = _quiet_myolegs_spec()
-    base_model = _compile(spec)
+    base_model = compile_spec(spec)
     trunk = spec.body("lumbar5")
     if osim is None:
         ex, ey, ez = np.eye(3)

@@ -165,17 +165,15 @@ def _jac(mx, d, point, body):
 
 
 def _actuator_arms(mx, ex, acts):
-    """M_A (6, 6): exo-joint torque per newton of actuator pull, and actuator lengths."""
-    cols, lens = [], []
+    """M_A (6, 6): exo-joint torque per newton of actuator pull."""
+    cols = []
     for (i, pa, j, pb) in acts:
         a = ex.xpos[i] + ex.xmat[i] @ pa
         b = ex.xpos[j] + ex.xmat[j] @ pb
         Ja, Jb = _jac(mx, ex.data, a, i), _jac(mx, ex.data, b, j)
-        L = jnp.linalg.norm(b - a)
-        u = (b - a) / L
+        u = (b - a) / jnp.linalg.norm(b - a)
         cols.append((Ja - Jb) @ u)
-        lens.append(L)
-    return jnp.stack(cols, axis=1)[6:], jnp.stack(lens)
+    return jnp.stack(cols, axis=1)[6:]
 
 
 def initial_state(design, static, x0):
@@ -248,7 +246,7 @@ def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x
     ex = _exo_kinematics(mx, jnp.concatenate([x.root_qpos, q_e]), jnp.concatenate([x.root_qvel, v_e]))
     f, Fw, ph, Je = _strap_terms(design, x, ex, mx, sites, exo_sites)
     tau_S = jnp.einsum("kvi,ki->v", Je, Fw)                      # (12,) strap forces on the exo
-    M_A, _ = _actuator_arms(mx, ex, acts)
+    M_A = _actuator_arms(mx, ex, acts)
     M_SE = jnp.concatenate([Je[k][6:] @ x.seg_R[k] for k in range(4)], axis=1)   # (6, 12)
     a_b = x.root_qacc
     M, bias = ex.M, ex.bias

@@ -2,12 +2,12 @@
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from exojax.hybrid import simulate
 from exojax.metrics import PAPER_MUSCLES
-from exojax.recruitment import recruit, smooth_max
+from exojax.pipeline import muscle_recruitment
+from exojax.recruitment import smooth_max
 
 
 def activation_objective(study, controller, muscles=("bfsh", "glmax", "recfem"), temperature=0.02,
@@ -20,18 +20,13 @@ def activation_objective(study, controller, muscles=("bfsh", "glmax", "recfem"),
     """
     sub, st, inputs, dt = study.subject, study.static, study.inputs, study.dt
     frames = sub.cycle if frames is None else frames
-    tr, idx = sub.track, sub.so_coords
-    fmax = tr.fmax if study.force_velocity else tr.fmax_isometric
-    R = jnp.asarray(tr.moment_arm[frames][:, idx])
-    F = jnp.asarray(fmax[frames])
-    fp = jnp.asarray(tr.fpassive[frames])
     cols = np.array([sub.human.muscles.index(m) for g in muscles for m in PAPER_MUSCLES[g]])
-    stop = frames.stop if frames.stop is not None else len(tr.time)
+    stop = frames.stop if frames.stop is not None else len(sub.track.time)
     inputs = jax.tree_util.tree_map(lambda a: a[:stop], inputs)
     start = frames.start or 0
 
     def f(design):
         out = simulate(design, st, inputs, controller, dt)
-        so = recruit(out.tau[start:][:, idx], R, F, fp)
+        so = muscle_recruitment(sub, out.tau[start:], study.force_velocity, slice(start, stop))
         return smooth_max(so.activation[:, cols].reshape(-1), temperature)
     return f

@@ -154,15 +154,16 @@ def human_loads(subject, extra_wrench=None, use_measured=False):
     return grf, joint_torques(tr, grf.force, grf.moment)
 
 
-def muscle_recruitment(subject, tau, force_velocity=True):
+def muscle_recruitment(subject, tau, force_velocity=True, frames=None):
     """Static optimization over the moving leg coordinates (both legs, all 80 muscles), on the
-    reported cycle; tau (T_cycle, n).
+    reported cycle (or the track ``frames`` slice); tau has one row per frame.
 
     force_velocity=False uses the isometric capacity F0*FL(l): with a rigid tendon the whole
     muscle-tendon velocity is attributed to the fibres, which understates the force of
     long-tendon muscles (soleus, gastrocnemii) in running push-off.
     """
-    tr, idx, cyc = subject.track, subject.so_coords, subject.cycle
+    tr, idx = subject.track, subject.so_coords
+    cyc = subject.cycle if frames is None else frames
     fmax = tr.fmax if force_velocity else tr.fmax_isometric
     return recruit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(fmax[cyc]),
                    jnp.asarray(tr.fpassive[cyc]))
