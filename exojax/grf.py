@@ -15,6 +15,8 @@ import numpy as np
 # below this vertical force the centre of pressure is ill-defined: blend it to the foot's low point
 COP_BLEND_N = 50.0
 COP_MAX_OFFSET = 0.25   # m, COP kept within this horizontal distance of the foot's lowest point
+# torsional friction: |free moment| <= FREE_MOMENT_RADIUS * Fz (measured running: <= 0.027 m)
+FREE_MOMENT_RADIUS = 0.03
 
 
 class GRF(NamedTuple):
@@ -49,6 +51,12 @@ def point_wrench(force, point, free=None):
     return m if free is None else m + free
 
 
+def _torsional_limit(tz, fz):
+    """Smooth saturation of the free moment at FREE_MOMENT_RADIUS * Fz."""
+    cap = FREE_MOMENT_RADIUS * jnp.maximum(fz, 0.0) + 1e-9
+    return cap * jnp.tanh(tz / cap)
+
+
 def predict_grf(required, contact, foot_point, ground_z):
     """required (T, 6): wrench the motion needs (world force, moment about origin).
 
@@ -69,7 +77,7 @@ def predict_grf(required, contact, foot_point, ground_z):
     cop = jnp.concatenate([xy, jnp.full(xy.shape[:2] + (1,), h)], axis=-1)
     force = contact[:, :, None] * F[:, None, :]
     mom_cop = jnp.cross(cop, force)
-    tz = contact * (M[:, None, 2] - mom_cop[..., 2])
+    tz = contact * _torsional_limit(M[:, None, 2] - mom_cop[..., 2], Fz[:, None])
     moment = mom_cop.at[..., 2].add(tz)
     supplied = jnp.concatenate([force.sum(1), moment.sum(1)], axis=1)
     return GRF(force, cop, tz, moment, required - supplied)

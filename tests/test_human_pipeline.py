@@ -32,14 +32,14 @@ def _torques(subject, use_measured):
     return osim_torques(subject.human, tau)
 
 
-def _compare(subject, ref, use_measured):
+def _compare(subject, ref, use_measured, checks=LEG_CHECKS):
     """(r, peak ratio) per coordinate over each leg's measured stance phase."""
     T = _torques(subject, use_measured)
     t = subject.track.time
     out = {}
     for side in ("r", "l"):
         stance = subject.measured.force[side][:, 2] > 20.0
-        for c in LEG_CHECKS:
+        for c in checks:
             name = f"{c}_{side}"
             ours = T[stance, subject.human.coords.index(name)]
             theirs = np.interp(t, ref.time, ref.column(f"{name}_moment"))[stance]
@@ -94,6 +94,19 @@ def test_inverse_dynamics_with_predicted_grf(subject, reference_id):
     for name, (r, ratio) in _compare(subject, reference_id, False).items():
         assert r >= (0.9 if name.startswith("knee") else 0.8), (name, r)
         assert 0.75 <= ratio <= 1.25, (name, ratio)
+
+
+def test_free_moment_limit_improves_hip_rotation(subject, reference_id, monkeypatch):
+    """An unlimited free moment takes every unbalanced vertical moment, up to 29 N m at 40 N of
+    load at contact changes (force plates: <= 11 N m, <= 0.027 m x Fz). The torsional-friction
+    limit moves the hip-rotation torques toward AddBiomechanics' (stance r 0.07 / 0.24 unlimited)."""
+    import exojax.grf as grf_module
+    rot = lambda: [r for r, _ in _compare(subject, reference_id, False, ("hip_rotation",)).values()]  # noqa: E731
+    limited = rot()
+    monkeypatch.setattr(grf_module, "FREE_MOMENT_RADIUS", 1e6)
+    unlimited = rot()
+    assert min(limited) >= 0.3, limited
+    assert all(a > b + 0.1 for a, b in zip(limited, unlimited)), (limited, unlimited)
 
 
 @pytest.fixture(scope="module")
