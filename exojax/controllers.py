@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from exojax.linalg import spd_solve
 from exojax.lsq import box_lsq
 
 CONTROLLERS = ("passive", "mic", "mac")
@@ -57,7 +58,7 @@ def mac_strap_forces(design, tau_M, M_SH):
     k = strap_stiffness(design)
     G = (M * k) @ M.T
     n = G.shape[0]
-    return k * (M.T @ jnp.linalg.solve(G + MAC_RIDGE * jnp.trace(G) / n * jnp.eye(n), t))
+    return k * (M.T @ spd_solve(G + MAC_RIDGE * jnp.trace(G) / n * jnp.eye(n), t))
 
 
 def actuator_forces(controller, design, static, M_A, M_SE, strap_force, human_torques, human_arms):

@@ -20,6 +20,7 @@ from exojax.exo_model import SIDE_SIGN, actuator_points, exo_arrays, mirror
 from exojax.grf import predict_grf
 from exojax.human_model import SIDES
 from exojax.human_track import LOAD_BODIES
+from exojax.linalg import spd_solve
 from exojax.straps import displacement, strap_force
 
 ROOT = LOAD_BODIES.index("Full Body")
@@ -255,7 +256,7 @@ def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x
         """Exo accelerations (from F_A, or a_e given), GRF, human torques, load-support wrench."""
         if a_e is None:
             tau_e = M_A @ F_A + tau_S[6:]
-            a_e = jnp.linalg.solve(M[6:, 6:], tau_e - bias[6:] - M[6:, :6] @ a_b)
+            a_e = spd_solve(M[6:, 6:], tau_e - bias[6:] - M[6:, :6] @ a_b)
         tau_b = M[:6, :6] @ a_b + M[:6, 6:] @ a_e + bias[:6] - tau_S[:6]
         R_root = ex.xmat[1]
         F = tau_b[:3]

@@ -12,6 +12,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from exojax.linalg import spd_solve
+
 _STEPS = jnp.array([1.0, 0.5, 0.1])
 
 
@@ -20,7 +22,7 @@ def _reduced_solve(H, r, x, free):
     f = free.astype(H.dtype)
     Hm = H * f[:, None] * f[None, :] + jnp.diag(1.0 - f)
     rhs = f * (r - H @ (x * (1.0 - f))) + (1.0 - f) * x
-    return jnp.linalg.solve(Hm, rhs)
+    return spd_solve(Hm, rhs)
 
 
 def box_lsq(A, b, lo, hi, ridge=1e-9, iters=12):
@@ -50,7 +52,7 @@ def box_lsq(A, b, lo, hi, ridge=1e-9, iters=12):
         x, _, i = c
         return body(x, None)[0], x, i + 1
 
-    x = jnp.clip(jnp.linalg.solve(Hs, rs), los, his)
+    x = jnp.clip(spd_solve(Hs, rs), los, his)
     x, _, _ = jax.lax.while_loop(cond, loop, (body(x, None)[0], x, 1))
     at_lo = x <= lo + 1e-9 * (hi - lo)
     at_hi = x >= hi - 1e-9 * (hi - lo)

@@ -41,3 +41,20 @@ def test_gradient_matches_central_differences():
     np.testing.assert_allclose(np.asarray(g_b), fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
     fd_lim = (f(jnp.asarray(b), 4000.0 + 1e-2) - f(jnp.asarray(b), 4000.0 - 1e-2)) / 2e-2
     np.testing.assert_allclose(float(g_lim), float(fd_lim), rtol=1e-6)
+
+
+def test_spd_solve_matches_lapack():
+    """The unrolled Cholesky used in the time loop agrees with LAPACK, batched, up to cond 1e8."""
+    from exojax.linalg import spd_solve
+    rng = np.random.default_rng(3)
+    conds = (1.0, 1e3, 1e8) * 4
+    Ks, rs = [], []
+    for cond in conds:
+        Q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+        Ks.append(Q @ np.diag(np.geomspace(1.0, 1.0 / cond, 6)) @ Q.T)
+        rs.append(rng.normal(size=6))
+    Ks, rs = np.array(Ks), np.array(rs)
+    x = np.asarray(jax.jit(jax.vmap(spd_solve))(Ks, rs))
+    ref = np.linalg.solve(Ks, rs[..., None])[..., 0]
+    for k, c in enumerate(conds):   # backward-stable: error ~ eps * cond
+        assert np.linalg.norm(x[k] - ref[k]) <= 1e-13 * c * np.linalg.norm(ref[k]), (k, c)
