@@ -28,4 +28,3 @@ def spd_solve(K, r):
     for i in reversed(range(n)):
         x[i] = (y[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))) / L[i][i]
     return jnp.stack(x)
-

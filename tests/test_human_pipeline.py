@@ -101,7 +101,8 @@ def test_free_moment_limit_improves_hip_rotation(subject, reference_id, monkeypa
     load at contact changes (force plates: <= 11 N m, <= 0.027 m x Fz). The torsional-friction
     limit moves the hip-rotation torques toward AddBiomechanics' (stance r 0.07 / 0.24 unlimited)."""
     import exojax.grf as grf_module
-    rot = lambda: [r for r, _ in _compare(subject, reference_id, False, ("hip_rotation",)).values()]  # noqa: E731
+    def rot():
+        return [r for r, _ in _compare(subject, reference_id, False, ("hip_rotation",)).values()]
     limited = rot()
     monkeypatch.setattr(grf_module, "FREE_MOMENT_RADIUS", 1e6)
     unlimited = rot()
