@@ -1,12 +1,17 @@
-"""Small symmetric positive-definite solves in plain jnp ops.
+"""Small symmetric positive-definite solves in plain jnp ops, instead of LAPACK custom calls.
 
-The systems in the time loop are 6x6 (exo mass matrix, actuator least squares, MAC strap-force
-Gram matrix). XLA on CPU runs ``jnp.linalg.solve`` as one LAPACK call per matrix, which under
-``vmap`` over designs costs more than the arithmetic; an unrolled Cholesky is a few fused
-elementwise kernels over the whole batch.
+XLA on CPU runs ``jnp.linalg.solve`` / ``cholesky`` as one LAPACK call per matrix, which under
+``vmap`` costs more than the arithmetic, and several independent batched cholesky custom calls
+in one XLA CPU program intermittently deadlock the runtime (jax 0.10.2).
+
+``spd_solve`` (fully unrolled, fastest) serves the time loop's 6x6 systems: exo mass matrix,
+actuator least squares, MAC strap-force Gram matrix. ``cholesky`` / ``cho_solve`` (loops, a
+graph that stays small) serve static optimization, where unrolling its J x J factor made the
+compile 4-5x longer for a 1.4x faster solve.
 """
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 _TINY = 1e-300
@@ -28,3 +33,25 @@ def spd_solve(K, r):
     for i in reversed(range(n)):
         x[i] = (y[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))) / L[i][i]
     return jnp.stack(x)
+
+
+def cholesky(K):
+    """Lower Cholesky factor of a small SPD matrix, as a loop over columns (a compact graph:
+    static optimization factors J x J matrices, J ~ 10-20, inside its iterations). Columns not
+    yet computed are zero, so the full matvecs only pick up the finished ones."""
+    n = K.shape[0]
+    idx = jnp.arange(n)
+
+    def col(j, L):
+        v = K[:, j] - L @ L[j]
+        return L.at[:, j].set(jnp.where(idx >= j, v, 0.0) / jnp.sqrt(jnp.maximum(v[j], _TINY)))
+
+    return jax.lax.fori_loop(0, n, col, jnp.zeros_like(K))
+
+
+def cho_solve(L, r):
+    """x with L L^T x = r (L from ``cholesky``)."""
+    n = L.shape[0]
+    y = jax.lax.fori_loop(0, n, lambda j, y: y.at[j].set((r[j] - L[j] @ y) / L[j, j]), jnp.zeros_like(r))
+    return jax.lax.fori_loop(0, n, lambda i, x: x.at[n - 1 - i].set(
+        (y[n - 1 - i] - L[:, n - 1 - i] @ x) / L[n - 1 - i, n - 1 - i]), jnp.zeros_like(r))

@@ -59,6 +59,7 @@ import jax
 import jax.numpy as jnp
 
 import exojax  # noqa: F401  (x64 + compile cache)
+from exojax.linalg import cho_solve, cholesky
 
 FMAX_FLOOR = 1e-3   # N; floor on the active capacity (also guards negative inputs)
 EPS_ACTIVE = 1e-3   # Bertsekas epsilon for the near-bound (fixed) set
@@ -83,35 +84,11 @@ def _half_grad(a, B, d, w):
     return a - w * (B.T @ (d - B @ a))
 
 
-def _cholesky(K):
-    """Cholesky of a small SPD matrix in plain jnp ops (loop over columns).
-
-    Used instead of the LAPACK custom call: several independent batched
-    cholesky custom calls in one XLA CPU program intermittently deadlock the
-    runtime (jax 0.10.2). Columns not yet computed are zero, so the full
-    matvecs below only pick up the finished ones."""
-    n = K.shape[0]
-    idx = jnp.arange(n)
-
-    def col(j, L):
-        v = K[:, j] - L @ L[j]
-        return L.at[:, j].set(jnp.where(idx >= j, v, 0.0) / jnp.sqrt(jnp.maximum(v[j], 1e-300)))
-
-    return jax.lax.fori_loop(0, n, col, jnp.zeros_like(K))
-
-
-def _cho_solve(L, r):
-    n = L.shape[0]
-    y = jax.lax.fori_loop(0, n, lambda j, y: y.at[j].set((r[j] - L[j] @ y) / L[j, j]), jnp.zeros_like(r))
-    return jax.lax.fori_loop(0, n, lambda i, x: x.at[n - 1 - i].set(
-        (y[n - 1 - i] - L[:, n - 1 - i] @ x) / L[n - 1 - i, n - 1 - i]), jnp.zeros_like(r))
-
-
 def _woodbury(B, dinv, w):
     """r -> (diag(1/dinv) + w B^T B)^{-1} r via one J x J Cholesky."""
     BD = B * dinv
-    L = _cholesky(BD @ B.T + jnp.eye(B.shape[0]) / w)
-    return lambda r: dinv * r - BD.T @ _cho_solve(L, BD @ r)
+    L = cholesky(BD @ B.T + jnp.eye(B.shape[0]) / w)
+    return lambda r: dinv * r - BD.T @ cho_solve(L, BD @ r)
 
 
 def _newton_inverse(B, free, w):
