@@ -16,7 +16,8 @@ import numpy as np
 
 from exojax.human_model import SIDES
 
-PART_BODIES = {s: (f"exo_pelvis_{s}", f"exo_femur_{s}", f"exo_tibia_{s}") for s in SIDES}
+# body indices in the exo model, in ``build_exo_spec`` order (0 world, 1 load support)
+PART_INDEX = {s: {"pelvis": 2 + 3 * k, "femur": 3 + 3 * k, "tibia": 4 + 3 * k} for k, s in enumerate(SIDES)}
 EXO_JOINTS = tuple(f"exo_{j}_{s}" for s in SIDES for j in ("pelvis", "hip", "knee"))
 ACTUATORS = tuple(f"{j}_{s}" for s in SIDES for j in ("pelvis", "hip", "knee"))
 SIDE_SIGN = {"r": 1.0, "l": -1.0}
@@ -139,9 +140,9 @@ def exo_arrays(mx, design, fit):
     body_iquat = body_iquat.at[1].set(jnp.asarray(q_pel))
     body_mass = body_mass.at[1].set(m["load_support"])
     body_inertia = body_inertia.at[1].set(jnp.asarray(I["load_support"]))
-    for k, s in enumerate(SIDES):
+    for s in SIDES:
         gp = geo[s]
-        ip, if_, it = 2 + 3 * k, 3 + 3 * k, 4 + 3 * k
+        ip, if_, it = PART_INDEX[s].values()
         body_pos = body_pos.at[ip].set(R @ gp["A"]).at[if_].set(gp["H"] - gp["A"]).at[it].set(gp["K"] - gp["H"])
         body_quat = body_quat.at[ip].set(jnp.asarray(q_pel))
         body_ipos = body_ipos.at[ip].set(gp["pelvis_com"]).at[if_].set(gp["femur_com"]).at[it].set(gp["tibia_com"])
@@ -159,9 +160,9 @@ def actuator_points(design, fit):
     R = jnp.asarray(fit.pelvis_in_root)
     sites = design["actuator_site"]
     out = []
-    for k, s in enumerate(SIDES):
+    for s in SIDES:
         sg, gp = SIDE_SIGN[s], geo[s]
-        ip, if_, it = 2 + 3 * k, 3 + 3 * k, 4 + 3 * k
+        ip, if_, it = PART_INDEX[s].values()
         mir = lambda v: mirror(jnp.asarray(v), sg)  # noqa: E731
         out.append((1, R @ (gp["A"] + mir(sites["pelvis"]["parent"])), ip, mir(sites["pelvis"]["child"])))
         out.append((ip, gp["H"] - gp["A"] + mir(sites["hip"]["parent"]), if_, mir(sites["hip"]["child"])))

@@ -16,7 +16,7 @@ import numpy as np
 from exojax._mjx import mjx
 
 from exojax.controllers import actuator_forces
-from exojax.exo_model import SIDE_SIGN, actuator_points, exo_arrays, mirror
+from exojax.exo_model import PART_INDEX, SIDE_SIGN, actuator_points, exo_arrays, mirror
 from exojax.grf import predict_grf
 from exojax.human_model import SIDES
 from exojax.human_track import LOAD_BODIES
@@ -26,7 +26,7 @@ from exojax.straps import displacement, strap_force
 ROOT = LOAD_BODIES.index("Full Body")
 # straps in the paper's order, with the exo part (body index in the exo model) they hold
 STRAPS = ("femur_l", "tibia_l", "femur_r", "tibia_r")
-STRAP_EXO_BODY = {"femur_r": 3, "tibia_r": 4, "femur_l": 6, "tibia_l": 7}
+STRAP_EXO_BODY = {name: PART_INDEX[side][seg] for name in STRAPS for seg, side in [name.split("_")]}
 
 
 class Inputs(NamedTuple):

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from exojax.grf import GRF
 from exojax.hybrid import STRAPS, make_inputs, make_static, simulate
@@ -59,9 +58,3 @@ def knee_jrf(subject, result, side):
     tibia = subject.human.body(f"tibia_{side}")
     return axial(F, jnp.asarray(tr.xmat[cyc, tibia]))
 
-
-def peak_strap_forces(exo):
-    """Largest |component| per strap: fore_aft (x), vertical (y), lateral (z), segment frames."""
-    s = np.abs(np.asarray(exo.strap))
-    return {name: {"fore_aft": float(s[:, k, 0].max()), "vertical": float(s[:, k, 1].max()),
-                   "lateral": float(s[:, k, 2].max())} for k, name in enumerate(STRAPS)}
