@@ -127,60 +127,60 @@ def test_static_optimization_bounds_and_timing(subject, recruitment):
         assert pct[np.argmax(g["bflh"])] > 70                                         # late swing
 
 
-def _cycle_torques(subject):
-    from exojax.pipeline import human_loads
+@pytest.fixture(scope="module")
+def loads(subject):
+    """Predicted GRF and static-optimization torques over the cycle, and the peak torque."""
+    from exojax.pipeline import cycle_part, human_loads
     grf, tau = human_loads(subject)
     tau = np.asarray(tau)[:, subject.so_coords]
-    return grf, tau[subject.cycle], np.abs(tau).max()
+    return cycle_part(subject, grf), tau[subject.cycle], np.abs(tau).max()
 
 
-def _torque_lps(subject, capacity, tol, cost=None):
+def _torque_lps(subject, tau, capacity, tol, cost=None):
     """Per cycle frame, an LP over activations 0 <= a <= 1 with |tau - R (a cap + fp)| <= tol on
-    every coordinate; cost(frame, track index, cap) gives the objective (None: feasibility)."""
+    every coordinate; cost(track index, cap) gives the objective (None: feasibility)."""
     from scipy.optimize import linprog
     tr = subject.track
-    _, tau, _ = _cycle_torques(subject)
     out = []
     for f, t in enumerate(np.arange(len(tr.time))[subject.cycle]):
         R = tr.moment_arm[t][subject.so_coords]
         B, d = R * capacity[t], tau[f] - R @ tr.fpassive[t]
-        c = np.zeros(B.shape[1]) if cost is None else cost(f, t, capacity[t])
+        c = np.zeros(B.shape[1]) if cost is None else cost(t, capacity[t])
         out.append(linprog(c, A_ub=np.vstack([B, -B]), b_ub=np.concatenate([d + tol, tol - d]),
                            bounds=(0, 1), method="highs"))
     return out
 
 
-def test_static_optimization_residuals(subject, recruitment):
+def test_static_optimization_residuals(subject, recruitment, loads):
     """|C| < 2 % of the peak joint torque: >= 95 % of frames with the isometric capacity F0*FL.
     With the rigid-tendon F0*FL*FV capacity no activation pattern reaches it at more than ~79 %
     of frames (LP feasibility per frame: soleus and gluteus medius shorten too fast in push-off),
     and the solver must get within 2 % of frames of that bound."""
-    _, _, peak = _cycle_torques(subject)
+    _, tau, peak = loads
     ok = lambda so: np.mean(np.all(np.abs(np.asarray(so.residual)) < 0.02 * peak, axis=1))  # noqa: E731
     assert ok(recruitment[False]) >= 0.95
-    bound = np.mean([r.status == 0 for r in _torque_lps(subject, subject.track.fmax, 0.02 * peak)])
+    bound = np.mean([r.status == 0 for r in _torque_lps(subject, tau, subject.track.fmax, 0.02 * peak)])
     assert bound < 0.95          # the criterion is out of reach of any recruitment with FV
     assert ok(recruitment[True]) >= bound - 0.02, (ok(recruitment[True]), bound)
 
 
-def test_knee_jrf_not_below_the_least_possible(subject, recruitment):
+def test_knee_jrf_not_below_the_least_possible(subject, recruitment, loads):
     """The noexo knee compression is at least the smallest any recruitment reproducing the joint
     torques (|C| <= 2 % peak, capacity max(F0 FL FV, F0 FL)) allows: an LP per frame. That floor
     is ~10 body weights on this trial, so 3-9 BW is out of reach for this model."""
+    from exojax.joint_reaction import axial, knee_force
     from exojax.study import knee_jrf
-    grf, _, peak = _cycle_torques(subject)
-    tr, k = subject.track, 1
-    R_tib = tr.xmat[:, subject.human.body("tibia_l")][:, :, 1]
-    G = np.asarray(grf.force)[:, k]
-    D = lambda t: tr.shank_muscle_dir[t, k] @ R_tib[t]   # noqa: E731  axial force per newton
+    grf, tau, peak = loads
+    tr, k, tibia = subject.track, 1, subject.human.body("tibia_l")
     cap = np.maximum(tr.fmax, tr.fmax_isometric)
-    lps = _torque_lps(subject, cap, 0.02 * peak, lambda f, t, c: D(t) * c)
-    floor = 0.0
-    for r, t in zip(lps, np.arange(len(tr.time))[subject.cycle]):
-        if r.status == 0:      # axial = inertial - GRF - muscles; compression negative
-            axial = tr.shank_inertial[t, k] @ R_tib[t] - G[t] @ R_tib[t] - D(t) @ tr.fpassive[t] - r.fun
-            floor = max(floor, -axial)
-    so = recruitment[True]
-    ours = -np.min(np.asarray(knee_jrf(subject, {"recruitment": so, "grf": grf._replace(
-        force=grf.force[subject.cycle]), "exo": None}, "l")))
+    # objective: muscle force along the tibia axis (most negative = least compression)
+    lps = _torque_lps(subject, tau, cap, 0.02 * peak,
+                      lambda t, c: (tr.shank_muscle_dir[t, k] @ tr.xmat[t, tibia][:, 1]) * c)
+    ok = [f for f, r in enumerate(lps) if r.status == 0]
+    t_ok = np.arange(len(tr.time))[subject.cycle][ok]
+    forces = np.stack([lps[f].x * cap[t] + tr.fpassive[t] for f, t in zip(ok, t_ok)])
+    least = axial(knee_force(tr.shank_inertial[t_ok, k], tr.shank_muscle_dir[t_ok, k], forces,
+                             np.asarray(grf.force)[ok, k]), tr.xmat[t_ok, tibia])
+    floor = -float(np.min(least))
+    ours = -float(np.min(knee_jrf(subject, {"recruitment": recruitment[True], "grf": grf, "exo": None}, "l")))
     assert 8.0 * subject.body_weight < floor <= ours * 1.001, (floor, ours)
