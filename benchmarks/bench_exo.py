@@ -15,7 +15,7 @@ import numpy as np
 
 import exojax  # noqa: F401
 from _timing import timed
-from exojax.design import default_design
+from exojax.design import default_design, stack_designs
 from exojax.hybrid import simulate
 from exojax.pipeline import prepare
 from exojax.study import Study
@@ -23,7 +23,7 @@ from exojax.study import Study
 
 def designs(base, n, seed=0):
     rng = np.random.default_rng(seed)
-    stack = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(jnp.asarray(a), (n,) + np.shape(a)), base)
+    stack = stack_designs(base, n)
     k = stack["strap"]["femur"]["k"] * rng.uniform(0.5, 1.5, (n, 1))
     stack["strap"]["femur"]["k"] = k
     stack["geometry"]["femur_length"] = jnp.asarray(rng.uniform(-0.02, 0.02, n))

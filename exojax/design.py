@@ -62,6 +62,13 @@ def default_design():
     }
 
 
+def stack_designs(design, n):
+    """n copies of a design on a new leading axis, for ``jax.vmap`` over designs."""
+    import jax
+    import jax.numpy as jnp
+    return jax.tree_util.tree_map(lambda a: jnp.broadcast_to(jnp.asarray(a), (n,) + np.shape(a)), design)
+
+
 def _flatten(tree, prefix=""):
     if isinstance(tree, dict):
         for k, v in tree.items():

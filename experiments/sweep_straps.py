@@ -14,9 +14,10 @@ import jax.numpy as jnp
 import numpy as np
 
 import exojax  # noqa: F401
-from exojax.design import default_design
-from exojax.hybrid import simulate
+from exojax.design import default_design, stack_designs
+from exojax.hybrid import STRAPS, simulate
 from exojax.pipeline import prepare
+from exojax.report import AXES
 from exojax.study import Study
 
 
@@ -49,7 +50,7 @@ def main():
         part = grid[s:s + args.chunk]
         pad = args.chunk - len(part)
         kk = np.concatenate([part, np.repeat(part[-1:], pad, 0)])
-        stack = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(jnp.asarray(a), (args.chunk,) + np.shape(a)), base)
+        stack = stack_designs(base, args.chunk)
         stack["strap"]["femur"]["k"] = stack["strap"]["femur"]["k"].at[:, 0].set(kk[:, 0])
         stack["strap"]["tibia"]["k"] = stack["strap"]["tibia"]["k"].at[:, 0].set(kk[:, 1])
         res = np.asarray(batched(stack))[:len(part)]
@@ -59,8 +60,7 @@ def main():
               file=sys.stderr, flush=True)
     head = ["k_femur_x", "k_tibia_x", "hip_flexion_max", "hip_adduction_max", "knee_extension_max",
             "hip_extension_max", "hip_abduction_max", "knee_flexion_max"]
-    head += [f"strap_{n}_{a}" for n in ("femur_l", "tibia_l", "femur_r", "tibia_r")
-             for a in ("fore_aft", "vertical", "lateral")] + ["grf_vertical_max"]
+    head += [f"strap_{n}_{a}" for n in STRAPS for a in AXES] + ["grf_vertical_max"]
     args.out.mkdir(parents=True, exist_ok=True)
     tmp = args.out / "sweep.csv.tmp"
     with open(tmp, "w") as fh:

@@ -123,3 +123,18 @@ def test_massless_unstrapped_exo_reproduces_noexo(setup):
     np.testing.assert_allclose(np.asarray(out.tau)[:, 6:], ref[:, 6:], rtol=0, atol=1e-6 * scale)
     fz = np.asarray(grf.force)[:N_FRAMES]
     np.testing.assert_allclose(np.asarray(out.grf_force), fz, rtol=0, atol=1e-6 * np.abs(fz).max())
+
+
+def test_vmap_over_designs_matches_single_runs(setup):
+    """A batch of designs (stack_designs + vmap) gives each design's own simulation."""
+    from exojax.design import stack_designs
+    from exojax.hybrid import simulate
+    _, study, inputs, design = setup
+    batch = stack_designs(design, 2)
+    batch["strap"]["femur"]["k"] = batch["strap"]["femur"]["k"] * jnp.array([[0.5], [2.0]])
+    run = lambda d: simulate(d, study.static, inputs, "mic", 0.001).tau  # noqa: E731
+    many = np.asarray(jax.jit(jax.vmap(run))(batch))
+    for i in range(2):
+        one = np.asarray(jax.jit(run)(jax.tree_util.tree_map(lambda a: a[i], batch)))
+        np.testing.assert_allclose(many[i], one, rtol=1e-9, atol=1e-9)
+    assert np.abs(many[0] - many[1]).max() > 1e-3     # the designs do differ
