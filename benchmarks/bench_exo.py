@@ -15,10 +15,10 @@ import numpy as np
 
 import exojax  # noqa: F401
 from _timing import timed
-from exojax.design import default_design, stack_designs
-from exojax.hybrid import simulate
-from exojax.pipeline import prepare
-from exojax.study import Study
+from exojax.exo.design import default_design, stack_designs
+from exojax.exo.hybrid import simulate
+from exojax.human.subject import prepare
+from exojax.studies.study import Study
 
 
 def designs(base, n, seed=0):
@@ -37,8 +37,8 @@ def naive(study, n_steps, minimal):
     minimal=True: constraint, contact and passive computations disabled (the cheapest forward).
     """
     from exojax._mjx import mjx
-    from exojax.exo_model import coupled_mjmodel
-    from exojax.human_track import ID_DISABLE
+    from exojax.exo.model import coupled_mjmodel
+    from exojax.human.track import ID_DISABLE
     sub = study.subject
     m = coupled_mjmodel(sub.human, default_design())
     if minimal:

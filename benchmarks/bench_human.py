@@ -13,12 +13,14 @@ import jax.numpy as jnp
 
 import exojax  # noqa: F401
 from _timing import timed
-from exojax.default_motion import DEFAULT_MASS_KG, default_motion
-from exojax.human_model import build_human
-from exojax.human_track import ID_DISABLE, build_track
-from exojax.kinematics import to_mujoco
-from exojax.motion import build_motion
-from exojax.pipeline import human_loads, muscle_recruitment, prepare
+from exojax.human.default_motion import DEFAULT_MASS_KG, default_motion
+from exojax.human.model import build_human
+from exojax.human.track import ID_DISABLE, build_track
+from exojax.human.kinematics import to_mujoco
+from exojax.human.motion import build_motion
+from exojax.human.loads import human_loads
+from exojax.human.subject import prepare
+from exojax.muscles.recruitment import muscle_recruitment
 
 
 def main():

@@ -1,4 +1,4 @@
-"""Benchmark exojax.recruitment: compile and warm times, forward and gradient.
+"""Benchmark exojax.muscles.static_optimization: compile and warm times, forward and gradient.
 
 Usage: python benchmarks/bench_recruitment.py  (M=80 muscles, J=14 coordinates)
 The persistent compile cache is disabled here so compile times are honest.
@@ -12,7 +12,7 @@ import exojax  # noqa: F401  (x64)
 import jax
 import jax.numpy as jnp
 
-from exojax.recruitment import _recruit
+from exojax.muscles.static_optimization import _recruit
 
 # fresh, empty persistent cache: compile times are honest on every run
 _cache = tempfile.mkdtemp(prefix="bench_recruitment_")

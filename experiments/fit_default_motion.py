@@ -1,4 +1,4 @@
-"""Fit the embedded default running cycle (exojax/data/default_running_cycle.json).
+"""Fit the embedded default running cycle (exojax/human/data/default_running_cycle.json).
 
 Reads the shared Hamner & Delp 2013 subject19 run400 IK and GRF files and finds left foot strikes from
 the left vertical GRF. Then, for every coordinate:
@@ -30,13 +30,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 
-from exojax.default_motion import CYCLE_JSON, DEFAULT_MASS_KG, fourier_basis
+from exojax.human.default_motion import CYCLE_JSON, DEFAULT_MASS_KG, fourier_basis
 from exojax.io.opensim import is_translational, read_grf, read_motion
 from exojax.signal import foot_strikes_from_grf, lowpass, spline
 
 SUBJECT19 = Path(__file__).resolve().parents[2] / "shared" / "data" / "hamner2013" / "subject19"
 ORDER = 12
-CUTOFF_HZ = 12.0  # as the pipeline (exojax.motion.build_motion default)
+CUTOFF_HZ = 12.0  # as the pipeline (exojax.human.motion.build_motion default)
 N_PHASE = 480     # phase grid samples per cycle (FFT length); >> 2 ORDER, so no aliasing to speak of
 BELT_SPEED = 4.0  # m/s, trial run400
 SOURCE = {

@@ -18,10 +18,10 @@ import numpy as np
 import optax
 
 import exojax  # noqa: F401
-from exojax.design import default_design
-from exojax.objectives import activation_objective
-from exojax.pipeline import prepare
-from exojax.study import Study
+from exojax.exo.design import default_design
+from exojax.studies.objectives import activation_objective
+from exojax.human.subject import prepare
+from exojax.studies.study import Study
 
 # tuned parameters: (path, lower, upper); stiffness in log10 space
 PARAMS = {

@@ -14,11 +14,11 @@ import jax.numpy as jnp
 import numpy as np
 
 import exojax  # noqa: F401
-from exojax.design import default_design, stack_designs
-from exojax.hybrid import STRAPS, simulate
-from exojax.pipeline import prepare
-from exojax.report import AXES
-from exojax.study import Study
+from exojax.exo.design import default_design, stack_designs
+from exojax.exo.hybrid import STRAPS, simulate
+from exojax.human.subject import prepare
+from exojax.report.summary import AXES
+from exojax.studies.study import Study
 
 
 def main():

@@ -7,7 +7,7 @@ from exojax.io.opensim import write_sto
 
 
 def _motion(path, n=60, degrees=False, drop=None, nan=False, fs=120.0):
-    from exojax.default_motion import default_motion
+    from exojax.human.default_motion import default_motion
     tab = default_motion(n_cycles=1, fs=fs)
     cols = list(tab.columns)
     data = tab.data[:n].copy()
@@ -91,7 +91,7 @@ def test_measured_grf_without_file(tmp_path, capsys):
 
 def test_grf_without_a_complete_cycle(tmp_path, capsys):
     """A GRF file with one left strike (shorter than the motion) is refused, naming the GRF file."""
-    from exojax.default_motion import default_motion
+    from exojax.human.default_motion import default_motion
     tab = default_motion(n_cycles=3)
     m = tmp_path / "m.mot"
     write_sto(m, tab.time, tab.columns, tab.data, name="Coordinates")

@@ -44,7 +44,7 @@ def test_subject19_with_measured_grf(tmp_path):
 def test_degrees_file_gives_the_same_result(tmp_path):
     """A motion written in degrees (inDegrees=yes) runs to the same torques as in radians."""
     import numpy as np
-    from exojax.default_motion import default_motion
+    from exojax.human.default_motion import default_motion
     from exojax.io.opensim import is_translational, write_sto
     tab = default_motion(n_cycles=3)
     deg = tab.data.copy()

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import SUBJECT19, needs_shared
 
-from exojax.default_motion import (CYCLE_JSON, DEFAULT_MASS_KG, default_cycle_period, default_motion, evaluate,
+from exojax.human.default_motion import (CYCLE_JSON, DEFAULT_MASS_KG, default_cycle_period, default_motion, evaluate,
                                    load_cycle)
 from exojax.errors import InputError
 from exojax.io.opensim import is_translational, read_grf, read_motion, write_sto
@@ -150,9 +150,9 @@ def test_json_is_reproducible_from_shared_data():
 def default_wrench():
     """Whole-body required external force of the default motion (3 cycles) through the pipeline, in body
     weights, world frame (x fore-aft, y lateral, z vertical). Needs no shared data."""
-    from exojax.human_model import load_human
-    from exojax.human_track import build_track
-    from exojax.motion import build_motion
+    from exojax.human.model import load_human
+    from exojax.human.track import build_track
+    from exojax.human.motion import build_motion
     tab = default_motion(n_cycles=3)
     human = load_human(mass=DEFAULT_MASS_KG)
     with warnings.catch_warnings():

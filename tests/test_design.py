@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from exojax.design import default_design, load_design
+from exojax.exo.design import default_design, load_design
 from exojax.errors import InputError
 
 

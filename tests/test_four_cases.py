@@ -7,10 +7,10 @@ from conftest import SUBJECT19, needs_shared
 
 
 def _summaries(motion=None, grf=None, model=None, dt=0.001, cases=("noexo", "passive", "mic", "mac")):
-    from exojax.design import default_design
-    from exojax.pipeline import prepare
-    from exojax.report import case_summary
-    from exojax.study import Study
+    from exojax.exo.design import default_design
+    from exojax.human.subject import prepare
+    from exojax.report.summary import case_summary
+    from exojax.studies.study import Study
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sub = prepare(motion, grf, None, model, dt=dt, lead_in=1.0)

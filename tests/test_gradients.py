@@ -11,10 +11,10 @@ FRAMES = slice(40, 140)   # a short horizon: 140 simulated steps, 100 in the obj
 
 @pytest.fixture(scope="module")
 def objective():
-    from exojax.design import default_design
-    from exojax.objectives import activation_objective
-    from exojax.pipeline import prepare
-    from exojax.study import Study
+    from exojax.exo.design import default_design
+    from exojax.studies.objectives import activation_objective
+    from exojax.human.subject import prepare
+    from exojax.studies.study import Study
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         subject = prepare(dt=0.001)

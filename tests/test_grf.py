@@ -1,7 +1,7 @@
 """GRF assignment, analytic cases (no data needed)."""
 import numpy as np
 
-from exojax.grf import FREE_MOMENT_RADIUS, predict_grf
+from exojax.human.grf import FREE_MOMENT_RADIUS, predict_grf
 
 
 def _case(Mz):

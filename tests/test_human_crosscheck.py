@@ -10,10 +10,10 @@ FRAMES = (3, 17, 40)
 
 @pytest.fixture(scope="module")
 def setup():
-    from exojax.default_motion import DEFAULT_MASS_KG, default_motion
-    from exojax.human_model import build_human
-    from exojax.human_track import build_track
-    from exojax.motion import build_motion
+    from exojax.human.default_motion import DEFAULT_MASS_KG, default_motion
+    from exojax.human.model import build_human
+    from exojax.human.track import build_track
+    from exojax.human.motion import build_motion
     table = default_motion(n_cycles=1)
     human = build_human(mass=DEFAULT_MASS_KG)
     with warnings.catch_warnings():
@@ -25,7 +25,7 @@ def setup():
 
 
 def _data(human, track, k):
-    from exojax.human_track import ID_DISABLE
+    from exojax.human.track import ID_DISABLE
     m = human.model
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:], d.qacc[:] = track.qpos[k], track.qvel[k], track.qacc[k]
@@ -35,7 +35,7 @@ def _data(human, track, k):
 def test_joint_torques_match_mj_inverse_with_applied_grf(setup):
     """tau(ours, JAX) == P (qfrc_inverse - J^T wrench) with the wrench applied by mj_applyFT."""
     import jax.numpy as jnp
-    from exojax.inverse_dynamics import joint_torques
+    from exojax.human.inverse_dynamics import joint_torques
     human, _, _, _, track = setup
     rng = np.random.default_rng(0)
     T = len(track.time)
@@ -69,7 +69,7 @@ def test_projection_preserves_power(setup):
 
 
 def test_moment_arms_match_tendon_jacobians_and_length_changes(setup):
-    from exojax.kinematics import to_mujoco
+    from exojax.human.kinematics import to_mujoco
     human, _, _, q, track = setup
     m = human.model
     d = mujoco.MjData(m)
@@ -113,7 +113,7 @@ def test_muscle_capacity_matches_mujoco_curves(setup):
 
 def test_velocities_consistent_on_rotation_manifold(setup):
     """qvel (incl. free-joint angular velocity) == finite difference of qpos; qacc likewise."""
-    from exojax.kinematics import to_mujoco
+    from exojax.human.kinematics import to_mujoco
     human, motion, t, _, track = setup
     m = human.model
     h = 1e-5
@@ -128,9 +128,9 @@ def test_velocities_consistent_on_rotation_manifold(setup):
 
 def test_required_wrench_standing_is_body_weight():
     """Analytic case: a motionless subject needs exactly m g from the ground, at the COM's x, y."""
-    from exojax.human_model import build_human
-    from exojax.human_track import build_track
-    from exojax.motion import motion_coordinates
+    from exojax.human.model import build_human
+    from exojax.human.track import build_track
+    from exojax.human.motion import motion_coordinates
     human = build_human(mass=70.0)
     n = len(motion_coordinates())
     q = np.zeros((2, n))

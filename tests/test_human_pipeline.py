@@ -12,7 +12,7 @@ LEG_CHECKS = ("hip_flexion", "hip_adduction", "knee_angle", "ankle_angle")
 @pytest.fixture(scope="module")
 def subject():
     import warnings
-    from exojax.pipeline import prepare
+    from exojax.human.subject import prepare
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return prepare(SUBJECT19 / "IK" / "run400_ik.mot", SUBJECT19 / "ID" / "run400_grf.mot",
@@ -26,8 +26,8 @@ def reference_id(subject):
 
 
 def _torques(subject, use_measured):
-    from exojax.metrics import osim_torques
-    from exojax.pipeline import human_loads
+    from exojax.studies.metrics import osim_torques
+    from exojax.human.loads import human_loads
     _, tau = human_loads(subject, use_measured=use_measured)
     return osim_torques(subject.human, tau)
 
@@ -60,8 +60,8 @@ def test_gait_cycle_from_grf(subject):
 
 
 def test_predicted_grf_matches_force_plates(subject):
-    from exojax.metrics import grf_validation
-    from exojax.pipeline import human_loads
+    from exojax.studies.metrics import grf_validation
+    from exojax.human.loads import human_loads
     grf, _ = human_loads(subject)
     meas = np.stack([subject.measured.force[s] for s in ("r", "l")], axis=1)
     v = grf_validation(grf.force, meas, subject.body_weight)
@@ -74,7 +74,7 @@ def test_predicted_grf_matches_force_plates(subject):
 
 
 def test_flight_residual_is_reported(subject):
-    from exojax.pipeline import human_loads
+    from exojax.human.loads import human_loads
     grf, _ = human_loads(subject)
     flight = subject.contact.sum(1) == 0
     assert flight.any()
@@ -100,7 +100,7 @@ def test_free_moment_limit_improves_hip_rotation(subject, reference_id, monkeypa
     """An unlimited free moment takes every unbalanced vertical moment, up to 29 N m at 40 N of
     load at contact changes (force plates: <= 11 N m, <= 0.027 m x Fz). The torsional-friction
     limit moves the hip-rotation torques toward AddBiomechanics' (stance r 0.07 / 0.24 unlimited)."""
-    import exojax.grf as grf_module
+    import exojax.human.grf as grf_module
     def rot():
         return [r for r, _ in _compare(subject, reference_id, False, ("hip_rotation",)).values()]
     limited = rot()
@@ -112,12 +112,12 @@ def test_free_moment_limit_improves_hip_rotation(subject, reference_id, monkeypa
 
 @pytest.fixture(scope="module")
 def recruitment(subject):
-    from exojax.pipeline import run_noexo
+    from exojax.studies.study import run_noexo
     return {fv: run_noexo(subject, force_velocity=fv)["recruitment"] for fv in (True, False)}
 
 
 def test_static_optimization_bounds_and_timing(subject, recruitment):
-    from exojax.metrics import muscle_groups
+    from exojax.studies.metrics import muscle_groups
     for so in recruitment.values():
         a = np.asarray(so.activation)
         assert a.min() >= -1e-12 and a.max() <= 1 + 1e-12
@@ -130,7 +130,8 @@ def test_static_optimization_bounds_and_timing(subject, recruitment):
 @pytest.fixture(scope="module")
 def loads(subject):
     """Predicted GRF and static-optimization torques over the cycle, and the peak torque."""
-    from exojax.pipeline import cycle_part, human_loads
+    from exojax.human.loads import human_loads
+    from exojax.human.subject import cycle_part
     grf, tau = human_loads(subject)
     tau = np.asarray(tau)[:, subject.so_coords]
     return cycle_part(subject, grf), tau[subject.cycle], np.abs(tau).max()
@@ -168,8 +169,8 @@ def test_knee_jrf_not_below_the_least_possible(subject, recruitment, loads):
     """The noexo knee compression is at least the smallest any recruitment reproducing the joint
     torques (|C| <= 2 % peak, capacity max(F0 FL FV, F0 FL)) allows: an LP per frame. That floor
     is ~10 body weights on this trial, so 3-9 BW is out of reach for this model."""
-    from exojax.joint_reaction import axial, knee_force
-    from exojax.study import knee_jrf
+    from exojax.muscles.joint_reaction import axial, knee_force
+    from exojax.studies.study import knee_jrf
     grf, tau, peak = loads
     tr, k, tibia = subject.track, 1, subject.human.body("tibia_l")
     cap = np.maximum(tr.fmax, tr.fmax_isometric)

@@ -13,9 +13,9 @@ SAMPLES = (5, 31, 58)
 
 @pytest.fixture(scope="module")
 def setup():
-    from exojax.design import default_design
-    from exojax.pipeline import prepare
-    from exojax.study import Study
+    from exojax.exo.design import default_design
+    from exojax.human.subject import prepare
+    from exojax.studies.study import Study
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         subject = prepare(dt=0.001)
@@ -26,8 +26,8 @@ def setup():
 
 @pytest.fixture(scope="module")
 def step_fn(setup):
-    from exojax import hybrid
-    from exojax.exo_model import actuator_points, exo_arrays
+    from exojax.exo import hybrid
+    from exojax.exo.model import actuator_points, exo_arrays
     _, study, inputs, design = setup
     st = study.static
 
@@ -47,9 +47,9 @@ def _apply(m, d, body, force, point, out):
 
 
 def test_step_matches_coupled_mujoco_model(setup, step_fn):
-    from exojax.exo_model import coupled_mjmodel
-    from exojax.hybrid import STRAP_EXO_BODY, STRAPS, simulate, strap_sites
-    from exojax.human_track import ID_DISABLE
+    from exojax.exo.model import coupled_mjmodel
+    from exojax.exo.hybrid import STRAP_EXO_BODY, STRAPS, simulate, strap_sites
+    from exojax.human.track import ID_DISABLE
     subject, study, inputs, design = setup
     human, track = subject.human, subject.track
     traj = jax.jit(lambda d, x: simulate(d, study.static, x, "passive", 0.001))(design, inputs)
@@ -108,9 +108,9 @@ def test_step_matches_coupled_mujoco_model(setup, step_fn):
 
 def test_massless_unstrapped_exo_reproduces_noexo(setup):
     """Exo masses and strap constants driven to zero: passive == noexo to 1e-6."""
-    from exojax.design import apply_overrides
-    from exojax.hybrid import simulate
-    from exojax.pipeline import human_loads
+    from exojax.exo.design import apply_overrides
+    from exojax.exo.hybrid import simulate
+    from exojax.human.loads import human_loads
     subject, study, inputs, design = setup
     tiny = {"mass": {p: 1e-9 for p in ("load_support", "pelvis", "femur", "tibia")},
             "inertia": {p: [1e-12] * 3 for p in ("load_support", "pelvis", "femur", "tibia")},
@@ -127,8 +127,8 @@ def test_massless_unstrapped_exo_reproduces_noexo(setup):
 
 def test_vmap_over_designs_matches_single_runs(setup):
     """A batch of designs (stack_designs + vmap) gives each design's own simulation."""
-    from exojax.design import stack_designs
-    from exojax.hybrid import simulate
+    from exojax.exo.design import stack_designs
+    from exojax.exo.hybrid import simulate
     _, study, inputs, design = setup
     batch = stack_designs(design, 2)
     batch["strap"]["femur"]["k"] = batch["strap"]["femur"]["k"] * jnp.array([[0.5], [2.0]])

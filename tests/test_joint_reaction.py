@@ -7,9 +7,9 @@ import pytest
 
 @pytest.fixture(scope="module")
 def standing():
-    from exojax.human_model import build_human
-    from exojax.human_track import build_track
-    from exojax.motion import motion_coordinates
+    from exojax.human.model import build_human
+    from exojax.human.track import build_track
+    from exojax.human.motion import motion_coordinates
     human = build_human(mass=70.0)
     q = np.zeros((2, len(motion_coordinates())))
     q[:, 4] = 1.0
@@ -18,7 +18,7 @@ def standing():
 
 
 def test_static_shank_load_is_compression(standing):
-    from exojax.joint_reaction import axial, knee_force
+    from exojax.muscles.joint_reaction import axial, knee_force
     human, tr = standing
     shank = ("tibia_l", "talus_l", "calcn_l", "toes_l")
     m_shank = sum(human.model.body_mass[human.body(b)] for b in shank)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from exojax.errors import InputError
-from exojax.plots import plot_cases, plot_panels
+from exojax.report.plots import plot_cases, plot_panels
 
 PNG = b"\x89PNG\r\n\x1a\n"
 X = np.linspace(0, 100, 101)

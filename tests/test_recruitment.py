@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from exojax.recruitment import FMAX_FLOOR, Recruitment, recruit, smooth_max
+from exojax.muscles.static_optimization import FMAX_FLOOR, Recruitment, recruit, smooth_max
 
 from exojax.synthetic import make_problem
 

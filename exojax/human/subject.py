@@ -1,27 +1,21 @@
-"""The human pipeline: motion -> HumanTrack -> predicted GRF -> inverse dynamics -> static optimization."""
+"""The subject: motion file -> one gait cycle -> HumanTrack (everything that depends only on the motion)."""
 from __future__ import annotations
 
-import sys
 import warnings
 from dataclasses import dataclass
 
-import jax.numpy as jnp
 import numpy as np
 
 from exojax.errors import InputError
-from exojax.grf import detect_contact, ground_height, predict_grf
-from exojax.human_model import LEG_COORDS, SIDES, load_human
-from exojax.human_track import build_track
-from exojax.inverse_dynamics import joint_torques
-from exojax.kinematics import R_WG
-from exojax.motion import build_motion
-from exojax.recruitment import recruit
+from exojax.human.grf import detect_contact, ground_height
+from exojax.human.kinematics import R_WG
+from exojax.human.model import load_human
+from exojax.human.motion import build_motion
+from exojax.human.spec import LEG_COORDS, SIDES
+from exojax.human.track import build_track
+from exojax.progress import progress
 
 LEG_SLICE = slice(6, 6 + 2 * len(LEG_COORDS))   # leg coordinates in the independent set
-
-
-def progress(msg):
-    print(f"exojax: {msg}", file=sys.stderr, flush=True)
 
 
 @dataclass
@@ -96,7 +90,7 @@ def prepare(motion_path=None, grf_path=None, mass=None, model_path=None, cutoff_
     if dt <= 0 or dt > 0.02:
         raise InputError("--dt", f"time step must be in (0, 0.02] s, got {dt}")
     if motion_path is None:
-        from exojax.default_motion import DEFAULT_MASS_KG, default_motion
+        from exojax.human.default_motion import DEFAULT_MASS_KG, default_motion
         table = default_motion(n_cycles=4)
         mass = DEFAULT_MASS_KG if mass is None and model_path is None else mass
     else:
@@ -131,51 +125,7 @@ def recruitment_coordinates(human, motion):
     return idx[moving]
 
 
-def foot_points(track):
-    """(T, 2, 2) horizontal position of each foot's lowest point."""
-    return np.stack([track.foot_x, track.foot_pos[:, :, 1]], axis=-1)
-
-
-def human_loads(subject, extra_wrench=None, use_measured=False):
-    """GRF (predicted, or measured) and joint torques. extra_wrench: (T, 6) other external loads."""
-    tr = subject.track
-    required = jnp.asarray(tr.wrench)
-    if extra_wrench is not None:
-        required = required - extra_wrench
-    grf = predict_grf(required, jnp.asarray(subject.contact), jnp.asarray(foot_points(tr)),
-                      subject.ground_z)
-    if use_measured:
-        if subject.measured is None:
-            raise InputError("--use-measured-grf", "needs --grf with measured ground reaction forces")
-        F = jnp.asarray(np.stack([subject.measured.force[s] for s in SIDES], 1))
-        M = jnp.asarray(np.stack([subject.measured.moment[s] for s in SIDES], 1))
-        supplied = jnp.concatenate([F.sum(1), M.sum(1)], axis=1)
-        grf = grf._replace(force=F, moment=M, residual=required - supplied)
-    return grf, joint_torques(tr, grf.force, grf.moment)
-
-
-def muscle_recruitment(subject, tau, force_velocity=True, frames=None):
-    """Static optimization over the moving leg coordinates (both legs, all 80 muscles), on the
-    reported cycle (or the track ``frames`` slice); tau has one row per frame.
-
-    force_velocity=False uses the isometric capacity F0*FL(l): with a rigid tendon the whole
-    muscle-tendon velocity is attributed to the fibres, which understates the force of
-    long-tendon muscles (soleus, gastrocnemii) in running push-off.
-    """
-    tr, idx = subject.track, subject.so_coords
-    cyc = subject.cycle if frames is None else frames
-    fmax = tr.fmax if force_velocity else tr.fmax_isometric
-    return recruit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(fmax[cyc]),
-                   jnp.asarray(tr.fpassive[cyc]))
-
-
 def cycle_part(subject, tree):
     """The reported gait cycle's frames of every (T, ...) array in a pytree."""
     import jax
     return jax.tree_util.tree_map(lambda a: a[subject.cycle], tree)
-
-
-def run_noexo(subject, use_measured=False, force_velocity=True):
-    grf, tau = cycle_part(subject, human_loads(subject, use_measured=use_measured))
-    so = muscle_recruitment(subject, tau, force_velocity)
-    return {"grf": grf, "tau": tau, "recruitment": so}

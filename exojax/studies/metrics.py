@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from exojax.kinematics import R_WG
+from exojax.human.kinematics import R_WG
 
 # paper's six muscles -> MyoLeg actuator name prefixes (left leg)
 PAPER_MUSCLES = {"bflh": ("bflh_l",), "bfsh": ("bfsh_l",), "glmax": ("glmax1_l", "glmax2_l", "glmax3_l"),

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from exojax.human_model import SIDES
+from exojax.human.spec import SIDES
 
 # body indices in the exo model, in ``build_exo_spec`` order (0 world, 1 load support)
 PART_INDEX = {s: {"pelvis": 2 + 3 * k, "femur": 3 + 3 * k, "tibia": 4 + 3 * k} for k, s in enumerate(SIDES)}
@@ -80,7 +80,8 @@ def coupled_mjmodel(human, design):
     """One MjModel of human and exo (load support welded to the human's root), for cross-checks:
     human bodies and DOFs first, exo appended; exo numbers from ``exo_arrays``."""
     from exojax._mjx import mjx
-    from exojax.human_model import compile_spec, human_spec
+    from exojax.human.model import human_spec
+    from exojax.human.spec import compile_spec
     spec, _ = human_spec(human)
     build_exo_spec(spec.body("Full Body"))
     m = compile_spec(spec)

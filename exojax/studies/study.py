@@ -4,12 +4,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from exojax.grf import GRF
-from exojax.hybrid import STRAPS, make_inputs, make_static, simulate
-from exojax.joint_reaction import SIDE_INDEX, axial, knee_force
-from exojax.pipeline import cycle_part, human_loads, muscle_recruitment
-
-CASES = ("noexo", "passive", "mic", "mac")
+from exojax.exo.hybrid import STRAPS, make_inputs, make_static, simulate
+from exojax.human.grf import GRF
+from exojax.human.loads import human_loads
+from exojax.human.subject import cycle_part
+from exojax.muscles.joint_reaction import SIDE_INDEX, axial, knee_force
+from exojax.muscles.recruitment import muscle_recruitment
 
 
 class Study:
@@ -17,7 +17,7 @@ class Study:
 
     def __init__(self, subject, dt, force_velocity=True, use_measured=False):
         from exojax._mjx import mjx
-        from exojax.exo_model import exo_mjmodel
+        from exojax.exo.model import exo_mjmodel
         self.subject, self.dt = subject, dt
         self.force_velocity, self.use_measured = force_velocity, use_measured
         self.static = make_static(subject, mjx.put_model(exo_mjmodel()))
@@ -58,3 +58,8 @@ def knee_jrf(subject, result, side):
     tibia = subject.human.body(f"tibia_{side}")
     return axial(F, jnp.asarray(tr.xmat[cyc, tibia]))
 
+
+def run_noexo(subject, use_measured=False, force_velocity=True):
+    grf, tau = cycle_part(subject, human_loads(subject, use_measured=use_measured))
+    so = muscle_recruitment(subject, tau, force_velocity)
+    return {"grf": grf, "tau": tau, "recruitment": so}

@@ -4,10 +4,10 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from exojax.hybrid import simulate
-from exojax.metrics import PAPER_MUSCLES
-from exojax.pipeline import muscle_recruitment
-from exojax.recruitment import smooth_max
+from exojax.exo.hybrid import simulate
+from exojax.muscles.recruitment import muscle_recruitment
+from exojax.muscles.static_optimization import smooth_max
+from exojax.studies.metrics import PAPER_MUSCLES
 
 
 def activation_objective(study, controller, muscles=("bfsh", "glmax", "recfem"), temperature=0.02,

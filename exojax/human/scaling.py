@@ -14,7 +14,13 @@ import mujoco
 import numpy as np
 
 from exojax.errors import InputError
-from exojax.human_model import SIDES
+from exojax.human.spec import (
+    SIDES,
+    add_arm,
+    lumbar_joints,
+    scale_body_geometry,
+    set_inertial,
+)
 
 LEG_BODIES = ("femur", "tibia", "talus", "calcn", "toes")
 # joint whose parent offset sets the length of (parent) segment
@@ -78,11 +84,11 @@ def scale_factors(base, osim):
     return s
 
 
-def apply_osim(spec, base, osim, lumbar_joints, add_arm, set_inertial, scale_geometry):
+def apply_osim(spec, base, osim):
     s = scale_factors(base, osim)
     for name, f in s.items():
-        scale_geometry(spec.body(name), f)
-    scale_geometry(spec.body("sacrum"), s["pelvis"])
+        scale_body_geometry(spec.body(name), f)
+    scale_body_geometry(spec.body("sacrum"), s["pelvis"])
     # knee and patella translations are lengths of the femur
     for e in spec.equalities:
         j = spec.joint(e.name1)

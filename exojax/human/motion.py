@@ -1,7 +1,7 @@
 """Motion: measured coordinates filtered, splined and cut to one gait cycle.
 
 Coordinates keep OpenSim names and units (radians, metres); the mapping onto MyoLeg's
-generalized coordinates lives in ``exojax.kinematics``.
+generalized coordinates lives in ``exojax.human.kinematics``.
 """
 from __future__ import annotations
 
@@ -12,8 +12,12 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from exojax.errors import InputError
-from exojax.human_model import (PELVIS_COORDS, SIDES,
-                                independent_coordinates, leg_coordinates)
+from exojax.human.spec import (
+    PELVIS_COORDS,
+    SIDES,
+    independent_coordinates,
+    leg_coordinates,
+)
 from exojax.signal import lowpass
 
 # Coordinates of the OpenSim models that MyoLeg + our trunk/arms do not carry.

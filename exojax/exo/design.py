@@ -1,6 +1,6 @@
 """Exoskeleton design parameters: one pytree (nested dict of float arrays), paper defaults.
 
-Geometry is expressed relative to the human it is fitted to (``exojax.exo_model.fit``): lateral
+Geometry is expressed relative to the human it is fitted to (``exojax.exo.model.human_fit``): lateral
 offsets of the exo joints from the human hip and knee centres, link length changes, strap and
 actuator attachment points in segment frames (OpenSim axes: x forward, y up, z right; left-side
 z values are mirrored). Masses and inertias: Table 1; strap constants: Table 2.

@@ -13,8 +13,8 @@ import jax
 import mujoco
 import numpy as np
 
-from exojax.human_model import SIDES
-from exojax.kinematics import projection, to_mujoco
+from exojax.human.kinematics import projection, to_mujoco
+from exojax.human.spec import SIDES
 
 ID_DISABLE = (mujoco.mjtDisableBit.mjDSBL_CONSTRAINT | mujoco.mjtDisableBit.mjDSBL_EQUALITY
               | mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_SPRING | mujoco.mjtDisableBit.mjDSBL_DAMPER

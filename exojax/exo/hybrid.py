@@ -13,15 +13,23 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from exojax._mjx import mjx
 
-from exojax.controllers import actuator_forces
-from exojax.exo_model import PART_INDEX, SIDE_SIGN, actuator_points, exo_arrays, mirror
-from exojax.grf import predict_grf
-from exojax.human_model import SIDES
-from exojax.human_track import LOAD_BODIES
+from exojax._mjx import mjx
+from exojax.exo.controllers import actuator_forces
+from exojax.exo.model import (
+    PART_INDEX,
+    SIDE_SIGN,
+    actuator_points,
+    exo_arrays,
+    human_fit,
+    mirror,
+)
+from exojax.exo.straps import displacement, strap_force
+from exojax.human.grf import predict_grf
+from exojax.human.loads import foot_points
+from exojax.human.spec import SIDES
+from exojax.human.track import LOAD_BODIES
 from exojax.linalg import spd_solve
-from exojax.straps import displacement, strap_force
 
 ROOT = LOAD_BODIES.index("Full Body")
 # straps in the paper's order, with the exo part (body index in the exo model) they hold
@@ -82,7 +90,6 @@ def exo_joint_map(human):
 
 
 def make_inputs(subject, start=0, stop=None):
-    from exojax.pipeline import foot_points
     tr, h = subject.track, subject.human
     sl = slice(start, stop)
     ids = [h.body(n) for n in STRAPS]
@@ -98,7 +105,6 @@ def make_inputs(subject, start=0, stop=None):
 
 
 def make_static(subject, mx):
-    from exojax.exo_model import human_fit
     h = subject.human
     c = h.coords
     rows = tuple(6 + c.index(f"{j}_{s}") for s in SIDES

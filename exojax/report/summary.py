@@ -5,12 +5,12 @@ from pathlib import Path
 
 import numpy as np
 
-from exojax import metrics
-from exojax.exo_model import ACTUATORS
-from exojax.human_model import SIDES
-from exojax.hybrid import STRAPS
+from exojax.exo.hybrid import STRAPS
+from exojax.exo.model import ACTUATORS
+from exojax.human.spec import SIDES
 from exojax.io.opensim import write_csv, write_sto
-from exojax.plots import plot_panels
+from exojax.report.plots import plot_panels
+from exojax.studies import metrics
 
 AXES = ("fore_aft", "vertical", "lateral")
 TABLE3 = ("hip_flexion", "hip_extension", "hip_abduction", "hip_rotation", "knee_extension")

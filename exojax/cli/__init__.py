@@ -1,0 +1,68 @@
+"""Command line: one subcommand per job (``exojax run | optimize | sweep | render | bench``).
+
+Each subcommand lives in its own module with ``add_arguments(parser)`` and ``main(args)``; the
+human options (motion, GRF, subject, filtering, step) are shared by all of them.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import warnings
+from pathlib import Path
+
+from exojax.errors import InputError
+
+# subcommand -> (module, one-line help); each module has add_arguments(parser) and main(args)
+COMMANDS = {
+    "run": ("exojax.cli.run", "run cases on a motion (default: the embedded running cycle)"),
+}
+
+
+def add_human_options(p):
+    """Options that define the human and the motion, shared by every subcommand."""
+    p.add_argument("--motion", type=Path, help="OpenSim .mot/.sto coordinates (IK result)")
+    p.add_argument("--grf", type=Path, help="measured GRF .mot (validation and gait events)")
+    p.add_argument("--mass", type=float, help="subject mass (kg); default from --model or the default motion")
+    p.add_argument("--model", type=Path, help="subject's scaled OpenSim model (.osim): segment lengths and inertia")
+    p.add_argument("--cutoff", type=float, default=12.0, help="low-pass cutoff for kinematics and GRF (Hz)")
+    p.add_argument("--dt", type=float, default=0.001, help="simulation step (s)")
+    p.add_argument("--design", type=Path, help="JSON file overriding exoskeleton design parameters")
+
+
+def check_human_options(args):
+    """Validate the shared options before any computation."""
+    if args.mass is not None and not args.mass > 0:
+        raise InputError("--mass", f"subject mass must be positive, got {args.mass}")
+    if args.motion is None and args.grf is not None:
+        raise InputError("--grf", "measured GRF needs the matching --motion")
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="exojax", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    for name, (module, help_) in COMMANDS.items():
+        sp = sub.add_parser(name, help=help_)
+        add_human_options(sp)
+        importlib.import_module(module).add_arguments(sp)
+    return p
+
+
+def _warn_line(message, category, filename, lineno, file=None, line=None):
+    print(f"exojax: warning: {message}", file=sys.stderr)
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
+    warnings.showwarning = _warn_line
+    try:
+        check_human_options(args)
+        importlib.import_module(COMMANDS[args.command][0]).main(args)
+    except InputError as e:
+        print(f"exojax: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

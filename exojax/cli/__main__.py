@@ -1,0 +1,5 @@
+import sys
+
+from exojax.cli import main
+
+sys.exit(main())
