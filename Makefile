@@ -18,7 +18,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
-	cd benchmarks && ../$(BIN)/python bench_human.py && ../$(BIN)/python bench_exo.py
+	$(BIN)/exojax bench
 
 clean:
 	rm -rf results .pytest_cache

@@ -18,6 +18,8 @@ COMMANDS = {
     "run": ("exojax.cli.run", "run cases on a motion (default: the embedded running cycle)"),
 }
 
+    "sweep": ("exojax.cli.sweep", "sweep design parameters: every design's metrics in one table, resumable"),
+    "bench": ("exojax.cli.bench", "run the benchmark suite -> benchmarks/RESULTS.md"),
 
 def add_human_options(p):
     """Options that define the human and the motion, shared by every subcommand."""

@@ -1,0 +1,41 @@
+"""``exojax bench``: the benchmark suite (benchmarks/run_all.py) -> benchmarks/RESULTS.md."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from exojax.errors import InputError
+
+SUITE = Path(__file__).resolve().parents[2] / "benchmarks" / "run_all.py"
+
+
+def add_arguments(p):
+    p.add_argument("--batches", default="1,16,64,256", help="batch sizes without recruitment")
+    p.add_argument("--so-batches", default="1,16,64,256", help="batch sizes with recruitment")
+    p.add_argument("--out", type=Path, help="results file (default benchmarks/RESULTS.md)")
+
+
+def _sizes(text, where):
+    try:
+        sizes = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise InputError(where, f"'{text}' is not a comma-separated list of batch sizes") from None
+    if not sizes or min(sizes) <= 0:
+        raise InputError(where, f"batch sizes must be positive, got '{text}'")
+    return text
+
+
+def main(args):
+    if not SUITE.is_file():
+        raise InputError(SUITE, "benchmark suite not found (exojax bench runs from a source checkout)")
+    for opt in ("motion", "grf", "model", "design", "mass"):
+        if getattr(args, opt) is not None:
+            raise InputError(f"--{opt}", "the benchmark suite runs on the embedded default cycle and paper design")
+    cmd = [sys.executable, str(SUITE), "--batches", _sizes(args.batches, "--batches"),
+           "--so-batches", _sizes(args.so_batches, "--so-batches")]
+    if args.out is not None:
+        cmd += ["--out", str(args.out.resolve())]
+    rc = subprocess.run(cmd, cwd=SUITE.parent).returncode
+    if rc:
+        raise RuntimeError(f"benchmarks/run_all.py exited with status {rc}")

@@ -1,0 +1,322 @@
+"""Parameter sweeps: many designs of a controller through the whole chain (hybrid simulation,
+muscle recruitment, knee joint reaction force), vmapped in memory-bounded chunks.
+
+Each chunk's rows are written atomically to ``OUT/chunks``; a rerun skips finished chunks, so a
+killed sweep resumes where it stopped. ``ray_address`` runs the chunks as Ray tasks instead.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from exojax.errors import InputError
+from exojax.exo.design import stack_designs
+from exojax.studies import constraints
+from exojax.studies.sweep_spec import resolve, spec_digest
+
+MEMORY_FRACTION = 0.4     # share of the available memory one chunk may use
+PROBE_CHUNK = 64          # batch compiled first; its measured memory sets the chunk size
+
+
+@dataclass
+class Setup:
+    """Everything that defines the subject and the simulation of a sweep (picklable for Ray)."""
+    motion: str | None = None
+    grf: str | None = None
+    mass: float | None = None
+    model: str | None = None
+    cutoff: float = 12.0
+    dt: float = 0.001
+    lead_in: float = 1.0
+    force_velocity: bool = True
+    base_design: dict = field(default_factory=dict)   # design overrides (JSON), as in --design
+
+    def to_json(self):
+        return {k: v for k, v in self.__dict__.items()}
+
+
+def design_batch(base, names, values):
+    """Stacked designs (leading axis: design) with the named scalars set from ``values`` (n, P)."""
+    values = np.asarray(values, dtype=float)
+    stack = stack_designs(base, values.shape[0])
+    for j, name in enumerate(names):
+        path, idx = resolve(name, base)
+        node = stack
+        for k in path[:-1]:
+            node = node[k]
+        leaf = node[path[-1]]
+        col = jnp.asarray(values[:, j])
+        node[path[-1]] = col if idx is None else leaf.at[:, idx].set(col)
+    return stack
+
+
+class Engine:
+    """A subject's Study and the compiled batched case function of each controller."""
+
+    def __init__(self, setup, progress=None):
+        from exojax.exo.design import apply_overrides, default_design
+        from exojax.human.subject import prepare
+        from exojax.studies.study import Study
+        self.setup = setup
+        self.base = apply_overrides(default_design(), setup.base_design, "--design")
+        sub = prepare(_path(setup.motion), _path(setup.grf), setup.mass, _path(setup.model), setup.cutoff,
+                      setup.dt, lead_in=setup.lead_in)
+        self.study = Study(sub, setup.dt, setup.force_velocity)
+        self._fn = {}
+        self.per_design_bytes = None
+
+    @property
+    def subject(self):
+        return self.study.subject
+
+    def batched(self, controller, n):
+        """Compiled f(stacked designs) -> per-design case results, for a batch of n designs."""
+        key = (controller, n)
+        if key not in self._fn:
+            study = self.study
+
+            def one(design):
+                r = study.run(controller, design)
+                r["strap_peak"], _ = constraints.peak_forces(r["exo"])
+                r["strap_excess"], r["actuator_excess"] = constraints.violations(r["exo"])
+                return r
+            names, vals = [], np.zeros((n, 0))
+            c = jax.jit(jax.vmap(one)).lower(design_batch(self.base, names, vals)).compile()
+            m = c.memory_analysis()
+            if m is not None:
+                self.per_design_bytes = (m.temp_size_in_bytes + m.output_size_in_bytes) / n
+            self._fn[key] = c
+        return self._fn[key]
+
+    def chunk_size(self, controller, n_designs, budget_bytes=None):
+        """Designs per chunk: as many as fit MEMORY_FRACTION of the available memory, measured on
+        a compiled probe batch (at most PROBE_CHUNK designs)."""
+        probe = min(PROBE_CHUNK, n_designs)
+        self.batched(controller, probe)
+        if self.per_design_bytes is None:
+            return probe
+        budget = available_memory() * MEMORY_FRACTION if budget_bytes is None else budget_bytes
+        return int(max(1, min(probe, budget // self.per_design_bytes)))
+
+    def rows(self, controller, names, values, chunk, summarize):
+        """Metric rows (list of flat dicts) of the designs ``values`` (n <= chunk, padded)."""
+        n = len(values)
+        vals = np.concatenate([values, np.repeat(values[-1:], chunk - n, 0)]) if n < chunk else values
+        out = jax.device_get(self.batched(controller, chunk)(design_batch(self.base, names, vals)))
+        rows = []
+        for i in range(n):
+            r = jax.tree_util.tree_map(lambda a: a[i], out)
+            row = flatten(summarize(self.subject, r))
+            row.update(limit_columns(r["strap_peak"], r["strap_excess"], r["actuator_excess"]))
+            rows.append(row)
+        return rows
+
+
+def limit_columns(strap_peak, strap, actuator):
+    """Comfort-limit check (exojax.studies.constraints): peak strap force magnitude, and the
+    relative excess of each strap and actuator over its limit (0 = within)."""
+    from exojax.exo.hybrid import STRAPS
+    from exojax.exo.model import ACTUATORS
+    cols = {f"peak_strap_magnitude_N.{s}": float(v) for s, v in zip(STRAPS, np.asarray(strap_peak))}
+    cols.update({f"comfort_excess.strap.{s}": float(v) for s, v in zip(STRAPS, np.asarray(strap))})
+    cols.update({f"comfort_excess.actuator.{a}": float(v) for a, v in zip(ACTUATORS, np.asarray(actuator))})
+    cols["comfort_ok"] = bool(np.all(np.asarray(strap) <= 0) and np.all(np.asarray(actuator) <= 0))
+    return cols
+
+
+def flatten(tree, prefix=""):
+    """Nested dict -> {"a.b.c": value}."""
+    out = {}
+    for k, v in tree.items():
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def available_memory():
+    try:
+        with open("/proc/meminfo") as f:
+            info = dict(line.split(":", 1) for line in f)
+        return int(info["MemAvailable"].split()[0]) * 1024
+    except (OSError, KeyError, ValueError):
+        return 4 << 30
+
+
+def _path(p):
+    return None if p is None else Path(p)
+
+
+# --- the sweep: chunks on disk, resumable, local or on Ray ------------------------------------
+
+_ENGINES = {}   # per process (the driver or a Ray worker): setup digest -> Engine
+
+
+def engine_for(setup):
+    key = spec_digest(setup.to_json())
+    if key not in _ENGINES:
+        _ENGINES[key] = Engine(setup)
+    return _ENGINES[key]
+
+
+def _task_rows(setup, controller, names, values, chunk, summarize):
+    return engine_for(setup).rows(controller, names, values, chunk, summarize)
+
+
+def _task_chunk_size(setup, controller, n):
+    return engine_for(setup).chunk_size(controller, n)
+
+
+def chunk_path(out, controller, k):
+    return Path(out) / "chunks" / f"{controller}-{k:05d}.parquet"
+
+
+def write_rows(path, rows):
+    """Rows (list of flat dicts, same keys) -> Parquet, atomically (temp file + rename)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    pq.write_table(pa.Table.from_pylist(rows), tmp)
+    os.replace(tmp, path)
+
+
+def read_table(path):
+    """A sweep table (Parquet) -> dict of numpy columns."""
+    import pyarrow.parquet as pq
+    t = pq.read_table(path)
+    return {c: t.column(c).to_numpy() for c in t.column_names}
+
+
+def identity(spec, setup, controllers):
+    """What makes two sweeps the same sweep (its digest names the sweep in its --out)."""
+    return {"spec": spec.to_json(), "setup": setup.to_json(), "controllers": list(controllers)}
+
+
+def check_manifest(out, identity, chunk):
+    """The chunk size of the sweep already in ``out`` (or ``chunk``); InputError when ``out`` holds
+    a different sweep or the sweep was started with another chunk size."""
+    path = Path(out) / "sweep.json"
+    if not path.exists():
+        return chunk
+    try:
+        old = json.loads(path.read_text())
+        old_digest, old_chunk = old["digest"], int(old["chunk"])
+    except (OSError, ValueError, KeyError, TypeError):
+        raise InputError(path, "not a sweep manifest (use another --out)") from None
+    if old_digest != spec_digest(identity):
+        raise InputError(out, "holds a different sweep (other parameters, controllers or human options); "
+                              "use another --out")
+    if chunk is not None and chunk != old_chunk:
+        raise InputError("--chunk", f"the sweep in {out} was started with --chunk {old_chunk}")
+    return old_chunk
+
+
+def run_sweep(out, spec, setup, controllers, summarize, chunk=None, ray_address=None, progress=None):
+    """Run (or resume) a sweep into ``out``; returns a dict of counts and timings.
+
+    summarize(subject, result) -> nested dict of one design's metrics (``exojax run``'s summary).
+    """
+    out = Path(out)
+    ident = identity(spec, setup, controllers)
+    chunk = check_manifest(out, ident, chunk)
+    names, values = spec.names, spec.values()
+    ray = _connect(ray_address) if ray_address else None
+    t0 = time.perf_counter()
+    local = engine_for(setup)            # validates the human inputs before anything is written
+    if chunk is None:
+        if ray is None:
+            chunk = local.chunk_size(controllers[0], len(values))
+        else:
+            chunk = ray.get(ray.remote(_task_chunk_size).remote(setup, controllers[0], len(values)))
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / "sweep.json").exists():
+        _write_json(out / "sweep.json", {"digest": spec_digest(ident), "chunk": chunk, **ident,
+                                         "n_designs": len(values)})
+    jobs = [(c, k) for c in controllers for k in range(-(-len(values) // chunk))]
+    todo = [j for j in jobs if not chunk_path(out, *j).exists()]
+    stats = {"chunks": len(jobs), "computed": 0, "skipped": len(jobs) - len(todo), "chunk": chunk,
+             "designs": len(values) * len(controllers)}
+
+    def finish(job, rows):
+        c, k = job
+        ids = range(k * chunk, k * chunk + len(rows))
+        rows = [{"design_id": i, "controller": c, **dict(zip(names, map(float, values[i]))), **r}
+                for i, r in zip(ids, rows)]
+        write_rows(chunk_path(out, c, k), rows)
+        stats["computed"] += 1
+
+    if ray is None and todo:
+        local.batched(controllers[0], chunk)          # compile outside the timed part
+    bar = _bar(len(jobs), stats["skipped"], progress)
+    t1 = time.perf_counter()
+    if ray is None:
+        for job in todo:
+            c, k = job
+            finish(job, local.rows(c, names, values[k * chunk:(k + 1) * chunk], chunk, summarize))
+            bar.update(1)
+    else:
+        task = ray.remote(_task_rows)
+        pending = {task.remote(setup, c, names, values[k * chunk:(k + 1) * chunk], chunk, summarize): (c, k)
+                   for c, k in todo}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            finish(pending.pop(done[0]), ray.get(done[0]))
+            bar.update(1)
+    bar.close()
+    stats["compute_s"] = time.perf_counter() - t1
+    stats["elapsed_s"] = time.perf_counter() - t0
+    stats["per_design_bytes"] = local.per_design_bytes
+    table = assemble(out, jobs)
+    manifest = json.loads((out / "sweep.json").read_text())
+    manifest["runs"] = manifest.get("runs", []) + [stats]
+    _write_json(out / "sweep.json", manifest)
+    return stats, table
+
+
+def assemble(out, jobs):
+    """Concatenate the chunk files into OUT/sweep.parquet and OUT/sweep.csv (atomically)."""
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+    out = Path(out)
+    table = pa.concat_tables([pq.read_table(chunk_path(out, *j)) for j in jobs])
+    for name, write in (("sweep.parquet", pq.write_table), ("sweep.csv", pcsv.write_csv)):
+        tmp = out / f".{name}.tmp-{os.getpid()}"
+        write(table, tmp)
+        os.replace(tmp, out / name)
+    return {c: table.column(c).to_numpy() for c in table.column_names}
+
+
+def _connect(address):
+    try:
+        import ray
+    except ImportError:
+        raise InputError("--ray-address", "Ray is not installed (pip install 'exojax[ray]')") from None
+    if not ray.is_initialized():
+        try:
+            ray.init(address=address, log_to_driver=False)
+        except (ConnectionError, ValueError, RuntimeError) as e:
+            raise InputError("--ray-address", f"cannot connect to Ray at '{address}' ({e})") from None
+    return ray
+
+
+def _bar(total, initial, progress):
+    from tqdm import tqdm
+    return tqdm(total=total, initial=initial, unit="chunk", desc="exojax: sweep", disable=progress is False,
+                leave=False)
+
+
+def _write_json(path, obj):
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    os.replace(tmp, path)

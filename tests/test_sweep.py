@@ -1,0 +1,140 @@
+"""`exojax sweep`: bad specs, rows against one-by-one `exojax run`, resume after SIGKILL, Ray == local.
+
+One small MAC sweep (2 x 3 grid, dt 2 ms, 0.3 s lead-in, chunks of 2) is shared by the tests, so
+the batched case function compiles once per process.
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from exojax.cli import main
+
+GRID = "strap.femur.k.0=8e4:3.2e5:3:log,geometry.femur_length=-0.01:0.01:2"
+HUMAN = ["--dt", "0.002", "--lead-in", "0.3"]
+SWEEP = ["sweep", "--grid", GRID, "--chunk", "2", "--no-plots"] + HUMAN
+N_CHUNKS = 3
+
+
+def read(path):
+    from exojax.studies.sweep import read_table
+    return read_table(path)
+
+
+def run_error(capsys, argv):
+    rc = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    return rc, err
+
+
+@pytest.mark.parametrize("args, problem", [
+    (["--grid", "strap.femur.q.0=1:2:2"], "unknown design parameter 'strap.femur.q.0'"),
+    (["--grid", "strap.femur.k.0=2e5:1e5:2"], "reversed range"),
+    (["--grid", "strap.femur.k.0=1e5:1e5:3"], "empty range"),
+    (["--grid", "strap.femur.k.0=1e5:2e5:0"], "count must be positive"),
+    (["--samples", "0", "--ranges", "strap.femur.k.0=1e5:2e5"], "count must be positive"),
+    (["--grid", "mass.femur=-1:3:2"], "outside the parameter's physical bounds"),
+    (["--grid", "strap.femur.k.0=1e4:1e6:200,strap.tibia.k.0=1e4:1e6:100"], "more than the limit"),
+])
+def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, args, problem):
+    out = tmp_path / "sweep"
+    rc, err = run_error(capsys, ["sweep", "--out", str(out)] + args)
+    assert rc == 2 and len(err) == 1, err
+    assert err[0].startswith("exojax: error: --") and problem in err[0], err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+@pytest.fixture(scope="module")
+def local(tmp_path_factory):
+    out = tmp_path_factory.mktemp("local") / "sweep"
+    assert main(SWEEP + ["--out", str(out)]) == 0
+    return out, read(out / "sweep.parquet")
+
+
+def test_table_has_every_design_and_metric(local):
+    out, t = local
+    assert len(t["design_id"]) == 6 and sorted(t["design_id"]) == list(range(6))
+    k = np.unique(t["strap.femur.k.0"])
+    np.testing.assert_allclose(k, [8e4, 1.6e5, 3.2e5], rtol=1e-12)     # log spacing
+    np.testing.assert_allclose(np.unique(t["geometry.femur_length"]), [-0.01, 0.01], rtol=1e-12)
+    for col in ("peak_activation.recfem", "peak_knee_jrf_N", "peak_strap_force_N.femur_l.fore_aft",
+                "static_optimization.max_residual_Nm", "comfort_excess.strap.femur_l"):
+        assert np.all(np.isfinite(t[col].astype(float))), col
+    csv = (out / "sweep.csv").read_text().splitlines()
+    assert len(csv) == 7 and csv[0].split(",")[0].strip('"') == "design_id"
+    assert len(list((out / "chunks").glob("*.parquet"))) == N_CHUNKS
+
+
+def test_different_spec_in_same_out_is_refused(local, capsys):
+    out, _ = local
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
+    rc, err = run_error(capsys, ["sweep", "--grid", "strap.femur.k.0=1e5:2e5:2", "--out", str(out)] + HUMAN)
+    assert rc == 2 and len(err) == 1 and "different sweep" in err[0], err
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before
+
+
+def test_rows_match_exojax_run_one_by_one(local, tmp_path):
+    """5 random rows recomputed with `exojax run --case mac --design` match the table (1e-6)."""
+    from exojax.exo.design import default_design
+    from exojax.studies.sweep import flatten
+    from exojax.studies.sweep_spec import design_overrides
+    _, t = local
+    names = ["strap.femur.k.0", "geometry.femur_length"]
+    rows = np.random.default_rng(0).choice(len(t["design_id"]), 5, replace=False)
+    for i in rows:
+        path = tmp_path / f"design{i}.json"
+        path.write_text(json.dumps(design_overrides(default_design(), names, [t[n][i] for n in names])))
+        out = tmp_path / f"run{i}"
+        assert main(["run", "--case", "mac", "--design", str(path), "--out", str(out)] + HUMAN) == 0
+        ref = flatten(json.loads((out / "summary.json").read_text())["cases"]["mac"])
+        assert len(ref) > 30
+        for key, v in ref.items():
+            np.testing.assert_allclose(float(t[key][i]), v, rtol=1e-6, atol=1e-9, err_msg=key)
+
+
+def test_sigkill_mid_sweep_then_rerun_skips_finished_chunks(local, tmp_path):
+    out = tmp_path / "sweep"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "exojax.cli"] + SWEEP + ["--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    chunks = out / "chunks"
+    deadline = time.time() + 600
+    while time.time() < deadline and proc.poll() is None and not list(chunks.glob("*.parquet")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = {p.name: p.stat().st_mtime_ns for p in chunks.glob("*.parquet")}
+    assert 1 <= len(done) < N_CHUNKS, "the kill should land between the first and the last chunk"
+    assert not (out / "sweep.parquet").exists()
+    assert main(SWEEP + ["--out", str(out)]) == 0
+    runs = json.loads((out / "sweep.json").read_text())["runs"]
+    assert len(runs) == 1 and runs[0]["computed"] == N_CHUNKS - len(done)
+    assert runs[0]["skipped"] == len(done)
+    assert {p.name: p.stat().st_mtime_ns for p in chunks.glob("*.parquet") if p.name in done} == done
+    t = read(out / "sweep.parquet")
+    for key, ref in local[1].items():
+        if ref.dtype.kind == "f":
+            np.testing.assert_allclose(t[key], ref, rtol=1e-12, err_msg=key)
+        else:
+            assert list(t[key]) == list(ref), key
+
+
+def test_ray_two_workers_equals_local(local, tmp_path):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        out = tmp_path / "sweep"
+        assert main(SWEEP + ["--out", str(out), "--ray-address", "auto"]) == 0
+    finally:
+        ray.shutdown()
+    t = read(out / "sweep.parquet")
+    for key, ref in local[1].items():
+        if ref.dtype.kind == "f":
+            np.testing.assert_allclose(t[key], ref, rtol=1e-9, atol=0, err_msg=key)
+        else:
+            assert list(t[key]) == list(ref), key
