@@ -1,4 +1,7 @@
-"""Bad input: one-line error naming the file and the problem, non-zero exit, nothing written."""
+"""Bad input: one-line error naming the file and the problem, exit status 2, nothing written;
+an internal error: one line, exit status 1 (a traceback only with --debug)."""
+import json
+
 import numpy as np
 import pytest
 
@@ -28,16 +31,32 @@ def _motion(path, n=60, degrees=False, drop=None, nan=False, fs=120.0):
     return path
 
 
-def _run(capsys, tmp_path, *args):
-    out = tmp_path / "out"
+def _run(capsys, tmp_path, *args, status=2, out=None):
+    out = tmp_path / "out" if out is None else out
+    before = sorted(p.name for p in tmp_path.iterdir())
     code = main(["run", *args, "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     errors = [line for line in err if line.startswith("exojax: error:")]
-    assert code != 0
+    assert code == status, (code, err)
     assert len(errors) == 1, err
-    assert not out.exists()
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before    # nothing written
     return errors[0]
+
+
+def _design(tmp_path, obj):
+    p = tmp_path / "design.json"
+    p.write_text(json.dumps(obj))
+    return p
+
+
+@pytest.fixture
+def no_compute(monkeypatch):
+    """Fail the test if the run gets as far as preparing the subject."""
+    from exojax.human import subject
+
+    def prepare(*a, **k):
+        raise AssertionError("computation started before the input was validated")
+    monkeypatch.setattr(subject, "prepare", prepare)
 
 
 def test_truncated_file(tmp_path, capsys):
@@ -107,3 +126,99 @@ def test_grf_without_a_complete_cycle(tmp_path, capsys):
     write_sto(g, t, cols, np.stack(data, 1), name="GRF")
     msg = _run(capsys, tmp_path, "--case", "noexo", "--motion", str(m), "--grf", str(g), "--mass", "66")
     assert str(g) in msg and "gait cycle" in msg
+
+
+def test_five_row_motion(tmp_path, capsys):
+    p = _motion(tmp_path / "m.mot", n=5)
+    msg = _run(capsys, tmp_path, "--motion", str(p), "--mass", "66")
+    assert msg.startswith(f"exojax: error: {p}: ") and "5 rows" in msg
+
+
+def test_string_design_value(tmp_path, capsys, no_compute):
+    p = _design(tmp_path, {"geometry.hip_lateral": "wide"})
+    msg = _run(capsys, tmp_path, "--design", str(p))
+    assert msg.startswith(f"exojax: error: {p}: ") and "geometry.hip_lateral" in msg and "wide" in msg
+
+
+@pytest.mark.parametrize("obj, words", [
+    ({"strap_site.femur": [0, 3, 0]}, "strap_site.femur"),
+    ({"strap_site": {"tibia": [0.3, -0.5, 0]}}, "strap_site.tibia"),
+    ({"mass.femur": 0}, "must be positive"),
+    ({"inertia.tibia": [1.0, 0.1, 0.1]}, "triangle inequality"),
+    ({"geometry.hip_lateral": -0.1}, "geometry.hip_lateral"),
+    ({"strap.femur.k": [1e5, True, 1e3]}, "strap.femur.k"),
+    ({"actuator_limit": 10 ** 400}, "actuator_limit"),
+])
+def test_design_that_cannot_be_built(tmp_path, capsys, no_compute, obj, words):
+    p = _design(tmp_path, obj)
+    msg = _run(capsys, tmp_path, "--design", str(p))
+    assert msg.startswith(f"exojax: error: {p}: ") and words in msg
+
+
+def test_out_names_an_existing_file(tmp_path, capsys, no_compute):
+    f = tmp_path / "results.txt"
+    f.write_text("keep me\n")
+    msg = _run(capsys, tmp_path, out=f)
+    assert msg.startswith(f"exojax: error: {f}: ") and "existing file" in msg
+    assert f.read_text() == "keep me\n"
+
+
+def test_out_below_a_file(tmp_path, capsys, no_compute):
+    f = tmp_path / "results.txt"
+    f.write_text("")
+    msg = _run(capsys, tmp_path, out=f / "sub")
+    assert "is a file" in msg
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--mass", "abc"], "--mass"), (["--dt", "nan"], "--dt"), (["--dt", "0.5"], "--dt"),
+    (["--cutoff", "-3"], "--cutoff"), (["--lead-in", "inf"], "--lead-in"), (["--bogus"], "--bogus"),
+    (["--motion", "/nonexistent/m.mot"], "file not found"), (["--design", "."], "is a directory"),
+])
+def test_bad_arguments(tmp_path, capsys, no_compute, args, words):
+    assert words in _run(capsys, tmp_path, *args)
+
+
+def test_negative_femur_length(tmp_path, capsys):
+    """Geometry checked against the subject before any simulation (was: accepted, then NaN)."""
+    p = _design(tmp_path, {"geometry.femur_length": -2})
+    msg = _run(capsys, tmp_path, "--case", "passive", "--lead-in", "0", "--design", str(p))
+    assert msg.startswith(f"exojax: error: {p}: ") and "geometry.femur_length" in msg
+
+
+def test_divergence_names_case_design_step_and_quantity(tmp_path, capsys):
+    """A design that passes every check but is unstable at dt (strap frequency 5.8e5 rad/s at
+    1 ms steps) is stopped right after its simulation, naming the design file, not an output."""
+    p = _design(tmp_path, {"strap.femur.k": [1e12, 1e12, 1e12]})
+    msg = _run(capsys, tmp_path, "--case", "passive", "--lead-in", "0", "--design", str(p))
+    assert msg.startswith(f"exojax: error: {p}: case passive: simulation diverged at step ")
+    k = int(msg.split("at step ")[1].split()[0])
+    assert 0 < k < 200 and "(t = " in msg
+
+
+def test_check_simulation_reports_the_first_bad_step():
+    from exojax.errors import InputError
+    from exojax.studies.divergence import MAX_EXO_LAG, SimulationError, check_simulation
+    t = 0.5 + 0.001 * np.arange(50)
+    tau, lag = np.zeros((50, 4)), np.zeros((50, 6))
+    tau[30, 2], lag[20, 5] = np.inf, 1.5 * MAX_EXO_LAG
+    with pytest.raises(InputError) as e:
+        check_simulation("mic", t, {"tau": tau}, "d.json", lag)
+    assert str(e.value).startswith("d.json: case mic: simulation diverged at step 20 (t = 0.5200 s): exo joint lag")
+    with pytest.raises(SimulationError, match=r"step 30 \(t = 0.5300 s\): tau is inf"):
+        check_simulation("mac", t, {"tau": tau}, None)
+    check_simulation("mac", t, {"tau": np.zeros((50, 4))}, None, lag * 0)
+
+
+def test_internal_error_is_one_line_exit_1(tmp_path, capsys, monkeypatch):
+    from exojax.human import subject
+
+    def prepare(*a, **k):
+        return 1 / 0
+    monkeypatch.setattr(subject, "prepare", prepare)
+    msg = _run(capsys, tmp_path, status=1)
+    assert msg.startswith("exojax: error: internal error: ZeroDivisionError: division by zero")
+    code = main(["run", "--debug", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 1 and "Traceback (most recent call last)" in err and 'return 1 / 0' in err
+    assert err.strip().splitlines()[-1].startswith("exojax: error: internal error: ZeroDivisionError")

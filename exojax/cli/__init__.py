@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
+import traceback
 import warnings
 from pathlib import Path
 
@@ -16,19 +18,31 @@ from exojax.errors import InputError
 # subcommand -> (module, one-line help); each module has add_arguments(parser) and main(args)
 COMMANDS = {
     "run": ("exojax.cli.run", "run cases on a motion (default: the embedded running cycle)"),
-}
-
+    "optimize": ("exojax.cli.optimize", "gradient-based exoskeleton design optimization -> design.json"),
     "sweep": ("exojax.cli.sweep", "sweep design parameters: every design's metrics in one table, resumable"),
     "bench": ("exojax.cli.bench", "run the benchmark suite -> benchmarks/RESULTS.md"),
+}
+
+
+def finite(text):
+    """argparse type: a finite float (NaN and inf are usage errors)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return v
+
 
 def add_human_options(p):
     """Options that define the human and the motion, shared by every subcommand."""
     p.add_argument("--motion", type=Path, help="OpenSim .mot/.sto coordinates (IK result)")
     p.add_argument("--grf", type=Path, help="measured GRF .mot (validation and gait events)")
-    p.add_argument("--mass", type=float, help="subject mass (kg); default from --model or the default motion")
+    p.add_argument("--mass", type=finite, help="subject mass (kg); default from --model or the default motion")
     p.add_argument("--model", type=Path, help="subject's scaled OpenSim model (.osim): segment lengths and inertia")
-    p.add_argument("--cutoff", type=float, default=12.0, help="low-pass cutoff for kinematics and GRF (Hz)")
-    p.add_argument("--dt", type=float, default=0.001, help="simulation step (s)")
+    p.add_argument("--cutoff", type=finite, default=12.0, help="low-pass cutoff for kinematics and GRF (Hz)")
+    p.add_argument("--dt", type=finite, default=0.001, help="simulation step (s)")
     p.add_argument("--design", type=Path, help="JSON file overriding exoskeleton design parameters")
 
 
@@ -38,14 +52,30 @@ def check_human_options(args):
         raise InputError("--mass", f"subject mass must be positive, got {args.mass}")
     if args.motion is None and args.grf is not None:
         raise InputError("--grf", "measured GRF needs the matching --motion")
+    if not 0 < args.dt <= 0.02:
+        raise InputError("--dt", f"time step must be in (0, 0.02] s, got {args.dt}")
+    if not args.cutoff > 0:
+        raise InputError("--cutoff", f"cutoff must be positive, got {args.cutoff} Hz")
+    for path in (args.motion, args.grf, args.model, args.design):
+        if path is not None and not path.is_file():
+            raise InputError(path, "is a directory" if path.is_dir() else "file not found")
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage mistakes end like every bad input: one line, exit status 2."""
+
+    def error(self, message):
+        print(f"exojax: error: {' '.join(message.split())}", file=sys.stderr)
+        raise SystemExit(2)
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog="exojax", description=__doc__.splitlines()[0])
+    p = _Parser(prog="exojax", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     for name, (module, help_) in COMMANDS.items():
         sp = sub.add_parser(name, help=help_)
         add_human_options(sp)
+        sp.add_argument("--debug", action="store_true", help="print the traceback of internal errors")
         importlib.import_module(module).add_arguments(sp)
     return p
 
@@ -55,7 +85,10 @@ def _warn_line(message, category, filename, lineno, file=None, line=None):
 
 
 def main(argv=None):
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as e:      # usage errors (one line, above) and --help
+        return e.code
     warnings.showwarning = _warn_line
     try:
         check_human_options(args)
@@ -63,6 +96,12 @@ def main(argv=None):
     except InputError as e:
         print(f"exojax: error: {e}", file=sys.stderr)
         return 2
+    except Exception as e:  # noqa: BLE001 -- a bug, not the input: one line (the traceback with --debug), exit 1
+        if args.debug:
+            traceback.print_exc()
+        print(f"exojax: error: internal error: {type(e).__name__}: {' '.join(str(e).split())}"
+              + ("" if args.debug else " (--debug prints the traceback)"), file=sys.stderr)
+        return 1
     return 0
 
 

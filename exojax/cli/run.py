@@ -4,6 +4,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from exojax.cli import finite
 from exojax.errors import InputError
 from exojax.studies import CASES
 
@@ -12,7 +13,7 @@ def add_arguments(r):
     r.add_argument("--case", action="append", help=f"case to run ({', '.join(CASES)}); repeatable; default all")
     r.add_argument("--use-measured-grf", action="store_true", help="apply the measured GRF instead of the predicted")
     r.add_argument("--out", type=Path, default=Path("results"), help="output directory")
-    r.add_argument("--lead-in", type=float, default=1.0,
+    r.add_argument("--lead-in", type=finite, default=1.0,
                    help="simulated time before the reported gait cycle (exo start-up transient), s")
     r.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
@@ -22,11 +23,12 @@ def main(args):
     from exojax.exo.design import load_design
     from exojax.human.loads import human_loads
     from exojax.human.subject import cycle_part, prepare
-    from exojax.io.outputs import OutputDir, write_json
+    from exojax.io.outputs import OutputDir, check_output_dir, write_json
     from exojax.progress import progress
     from exojax.report import summary as report
     from exojax.studies.metrics import grf_validation
 
+    check_output_dir(args.out)
     cases = args.case or list(CASES)
     for c in cases:
         if c not in CASES:
@@ -47,7 +49,7 @@ def main(args):
     results = {}
     for c in cases:
         progress(f"case {c}" + (" (compiling the hybrid simulation)" if c in exo_cases else ""))
-        results[c] = study.run(c, design)
+        results[c] = study.run(c, design, str(args.design) if args.design else None)
     summary = {
         "subject": {"mass_kg": subject.human.mass, "model": subject.human.source},
         "motion": {"source": subject.motion.source, "gait_cycle_s": list(subject.motion.cycle),

@@ -19,7 +19,7 @@ STRAPS = ("femur", "tibia")
 
 
 def default_design():
-    f = lambda *v: np.array(v if len(v) > 1 else v[0], dtype=float)  # noqa: E731
+    f = lambda *v: np.array(v if len(v) > 1 else v[0], dtype=float)
     return {
         "mass": {"load_support": f(3.0), "pelvis": f(5.0), "femur": f(3.0), "tibia": f(2.0)},
         # principal moments (kg m^2) about each part's COM, axes x fore-aft, y vertical, z lateral
@@ -77,16 +77,50 @@ def _flatten(tree, prefix=""):
         yield prefix[:-1], tree
 
 
+# limits of a design that can be built (all lengths in metres)
+STRAP_AXIS_RADIUS = 0.10   # strap points within this distance of the segment axis (thigh, shank radius 5-9 cm)
+MIN_LINK = 0.05            # shortest exo femur link (hip axis to knee axis, along the thigh)
+
+
+def _positive(name):
+    return name.startswith(("mass.", "inertia.")) or name in ("actuator_limit", "geometry.hip_lateral",
+                                                                "geometry.knee_lateral")
+
+
 def check_design(design, source="design"):
-    """Raise InputError on physically impossible values."""
+    """Raise InputError on physically impossible values (those that need no human to judge)."""
     for name, v in _flatten(design):
         v = np.asarray(v)
         if not np.all(np.isfinite(v)):
-            raise InputError(source, f"parameter '{name}' is not finite")
-        if (name.startswith(("mass.", "inertia.", "strap.")) or name in ("actuator_limit", "actuator_time_constant")) and np.any(v < 0):
+            raise InputError(source, f"parameter '{name}' is not finite, got {v.tolist()}")
+        nonneg = _positive(name) or name.startswith("strap.") or name == "actuator_time_constant"
+        if nonneg and np.any(v < 0):
             raise InputError(source, f"parameter '{name}' must not be negative, got {v.tolist()}")
-    if float(np.asarray(design["actuator_limit"])) <= 0:
-        raise InputError(source, "parameter 'actuator_limit' must be positive")
+        if _positive(name) and not np.all(v > 0):
+            raise InputError(source, f"parameter '{name}' must be positive, got {v.tolist()}")
+    for part, I in design["inertia"].items():
+        a, b, c = np.sort(np.asarray(I, float))
+        if a + b < c * (1 - 1e-9):
+            raise InputError(source, f"parameter 'inertia.{part}' {np.asarray(I).tolist()} breaks the "
+                                     "triangle inequality of principal moments (no rigid body has it)")
+    for seg, p in design["strap_site"].items():
+        x, y, z = np.asarray(p, float)
+        if not -1.0 <= y <= 0.0 or max(abs(x), abs(z)) > STRAP_AXIS_RADIUS:
+            raise InputError(source, f"parameter 'strap_site.{seg}' {np.asarray(p).tolist()} is off the "
+                                     f"{seg}: y (fraction of its length) must lie in [-1, 0] and x, z "
+                                     f"within {STRAP_AXIS_RADIUS} m of its axis")
+
+
+def check_fit(design, fit, source="design"):
+    """Raise InputError if the design cannot be built on this human (``exojax.exo.model.HumanFit``):
+    the exo femur link (hip to knee axis, along the thigh) must stay at least MIN_LINK long."""
+    dl = float(np.asarray(design["geometry"]["femur_length"]))
+    for s in fit.hip:
+        human = float(np.linalg.norm(np.asarray(fit.knee[s]) - np.asarray(fit.hip[s])))
+        if human + dl < MIN_LINK:
+            raise InputError(source, f"parameter 'geometry.femur_length' {dl:g} m leaves an exo femur "
+                                     f"{human + dl:.3g} m long on this subject (thigh {human:.3f} m; "
+                                     f"need >= {MIN_LINK} m)")
 
 
 def _set(tree, path, value, source):
@@ -99,10 +133,28 @@ def _set(tree, path, value, source):
     if not isinstance(node, dict) or last not in node or isinstance(node[last], dict):
         raise InputError(source, f"unknown design parameter '{'.'.join(path)}'")
     old = np.asarray(node[last])
-    new = np.asarray(value, dtype=float)
+    new = _numbers(value, ".".join(path), source)
     if new.shape != old.shape:
         raise InputError(source, f"parameter '{'.'.join(path)}' needs shape {old.shape}, got {new.shape}")
     node[last] = new
+
+
+def _numbers(value, name, source):
+    """A JSON number or (nested) list of numbers as a float array; anything else is an InputError."""
+    def numeric(v):
+        if isinstance(v, list):
+            return all(numeric(x) for x in v)
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+    if not numeric(value):
+        text = json.dumps(value)
+        raise InputError(source, f"parameter '{name}' must be a number or a list of numbers, got "
+                                 f"{text if len(text) <= 40 else text[:37] + '...'}")
+    try:
+        return np.asarray(value, dtype=float)
+    except OverflowError:
+        raise InputError(source, f"parameter '{name}' is not finite (an integer beyond float range)") from None
+    except ValueError:
+        raise InputError(source, f"parameter '{name}' is a ragged list") from None
 
 
 def apply_overrides(design, overrides, source="design"):
@@ -135,4 +187,6 @@ def load_design(path=None):
         raise InputError(path, f"cannot read design file ({e.strerror})") from None
     except ValueError as e:
         raise InputError(path, f"not valid JSON ({e})") from None
+    except RecursionError:
+        raise InputError(path, "not valid JSON (nested too deeply)") from None
     return apply_overrides(design, overrides, str(path))

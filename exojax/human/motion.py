@@ -123,12 +123,25 @@ def grf_from_file(grf, t_target, cutoff_hz):
     return GroundForces(force, moment)
 
 
+MIN_ROWS = 6              # the quintic spline's fewest samples (the filter needs 5)
+MAX_PELVIS_SPEED = 15.0   # m/s; the fastest sprint is 12.4 m/s: beyond, the units are wrong (mm?)
+
+
 def build_motion(table, cycle, cutoff_hz=12.0, grf=None):
     """Filter a motion table and attach the gait cycle (t_start, t_end)."""
     t, q = coordinates_from_table(table)
+    if len(t) < MIN_ROWS:
+        raise InputError(table.path, f"motion has {len(t)} rows; need at least {MIN_ROWS} "
+                                     "(and one complete gait cycle)")
     fs = _uniform(table.path, t)
     if not 0 < cutoff_hz < fs / 2:
         raise InputError("--cutoff", f"cutoff {cutoff_hz} Hz must lie in (0, {fs / 2:g}) Hz")
     qf = lowpass(q, fs, cutoff_hz)
+    names = motion_coordinates()
+    for j in (names.index(c) for c in PELVIS_COORDS if c.startswith("pelvis_t")):
+        v = float(np.max(np.abs(np.gradient(qf[:, j], t))))
+        if v > MAX_PELVIS_SPEED:
+            raise InputError(table.path, f"'{names[j]}' moves at {v:.4g} m/s (more than "
+                                         f"{MAX_PELVIS_SPEED:g} m/s: wrong units?)")
     g = None if grf is None else grf_from_file(grf, t, cutoff_hz)
     return Motion(table.path, motion_coordinates(), t, qf, cutoff_hz, tuple(cycle), g)

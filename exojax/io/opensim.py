@@ -162,7 +162,27 @@ def read_motion(path):
         t.data = t.data.copy()
         t.data[:, rot] = np.deg2rad(t.data[:, rot])
     t.in_degrees = False
+    _check_range(t, rot, MAX_ANGLE, "rad", "not a joint angle")
+    _check_range(t, [j for j in range(len(t.columns)) if j not in rot], MAX_TRANSLATION, "m",
+                 "wrong units?")
     return t
+
+
+MAX_ANGLE = 4 * math.pi        # rad: two turns either way
+MAX_TRANSLATION = 1000.0       # m
+MAX_FORCE = 1e5                # N: force plates saturate well below (10-40 kN)
+MAX_MOMENT = 1e5               # N m
+
+
+def _check_range(t, cols, limit, unit, why):
+    if not cols:
+        return
+    peak = np.max(np.abs(t.data[:, cols]), axis=0)
+    j = int(np.argmax(peak))
+    if peak[j] > limit:
+        k = int(np.argmax(np.abs(t.data[:, cols[j]])))
+        raise InputError(t.path, f"'{t.columns[cols[j]]}' is {t.data[k, cols[j]]:.4g} {unit} at time "
+                                 f"{t.time[k]:g} (beyond {limit:.4g} {unit}: {why})")
 
 
 @dataclass
@@ -224,6 +244,10 @@ def read_grf(path):
             if len(tq) == 3:
                 m = [cols[c] for c in sorted(tq, key=lambda c: c[-1])]
         moment[side] = t.data[:, m].copy() if m is not None else np.zeros_like(force[side])
+        _check_range(t, groups[p], MAX_FORCE, "N", "wrong units?")
+        _check_range(t, group(p, "p"), MAX_TRANSLATION, "m", "wrong units?")
+        if m is not None:
+            _check_range(t, m, MAX_MOMENT, "N m", "wrong units?")
     return GRF(t.path, t.time, force, point, moment)
 
 

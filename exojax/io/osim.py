@@ -31,6 +31,8 @@ from scipy.spatial.transform import Rotation
 from exojax.errors import InputError
 
 _SPLINES = ("SimmSpline", "NaturalCubicSpline")
+MAX_MASS_KG = 1000.0   # no human segment comes near; beyond it a value is corrupt or in grams
+_AXES = tuple(f"{k}{i}" for k in ("rotation", "translation") for i in (1, 2, 3))
 _FUNCTIONS = ("LinearFunction", "Constant", "MultiplierFunction", "PolynomialFunction") + _SPLINES
 
 
@@ -186,7 +188,7 @@ class OsimModel:
 
 # ---------------------------------------------------------------- parsing helpers
 
-def _floats(src, elem, tag, n=None, default=None):
+def _floats(src, elem, tag, n=None, default=None, finite=True):
     node = elem.find(tag)
     if node is None or node.text is None or not node.text.strip():
         if default is not None:
@@ -198,6 +200,8 @@ def _floats(src, elem, tag, n=None, default=None):
         raise InputError(src, f"<{tag}> of {elem.get('name')!r} is not numeric: {node.text.strip()!r}") from None
     if n is not None and vals.size != n:
         raise InputError(src, f"<{tag}> of {elem.get('name')!r} has {vals.size} values, expected {n}")
+    if finite and not np.all(np.isfinite(vals)):
+        raise InputError(src, f"<{tag}> of {elem.get('name')!r} is not finite: {node.text.strip()!r}")
     return vals
 
 
@@ -238,7 +242,13 @@ def _parse_transform(src, joint):
         if not fn:
             raise InputError(src, f"TransformAxis {ta.get('name')} of joint {joint.get('name')} has no function")
         coords = (ta.findtext("coordinates") or "").split()
-        axes.append(TransformAxis(ta.get("name"), _floats(src, ta, "axis", 3), coords, _parse_function(src, fn[0])))
+        name, axis = ta.get("name"), _floats(src, ta, "axis", 3)
+        where = f"TransformAxis {name!r} of joint {joint.get('name')!r}"
+        if name not in _AXES:
+            raise InputError(src, f"{where}: name must be one of {', '.join(_AXES)}")
+        if not np.linalg.norm(axis) > 0:
+            raise InputError(src, f"{where}: zero axis")
+        axes.append(TransformAxis(name, axis, coords, _parse_function(src, fn[0])))
     return axes
 
 
@@ -331,6 +341,7 @@ def read_osim(path) -> OsimModel:
         nested += [(name, j) for j in (jnode if jnode is not None else [])]
         if name == "ground":  # OpenSim 3 lists ground as a body
             continue
+        _check_inertial(src, name, mass, inertia)
         bodies[name] = OsimBody(mass, _floats(src, b, "mass_center", 3, [0, 0, 0]), inertia)
 
     jointset = model.find("JointSet/objects")
@@ -349,9 +360,27 @@ def read_osim(path) -> OsimModel:
         for c in _parse_coordinates(j):
             cname = c.get("name")
             default = float(_floats(src, c, "default_value", 1, [0.0])[0])
-            rng = _floats(src, c, "range", 2, [-np.inf, np.inf])
+            rng = _floats(src, c, "range", 2, [-np.inf, np.inf], finite=False)
             cnames.append(cname)
             defaults[cname] = default
             coords[cname] = OsimCoordinate(jname, rng, default)
-        joints[jname] = OsimJoint(j.tag, parent, child, poff, coff, cnames, defaults, _parse_transform(src, j))
+        transform = _parse_transform(src, j)
+        for ax in transform:
+            unknown = [c for c in ax.coordinates[:1] if c not in cnames]
+            if unknown:
+                raise InputError(src, f"joint {jname}: TransformAxis {ax.name} uses coordinate "
+                                      f"{unknown[0]!r}, not one of the joint's {cnames}")
+        joints[jname] = OsimJoint(j.tag, parent, child, poff, coff, cnames, defaults, transform)
     return OsimModel(path, model.get("name", ""), bodies, joints, coords)
+
+
+def _check_inertial(src, name, mass, inertia):
+    """Mass >= 0; inertia (about the COM) positive semi-definite with the triangle inequality."""
+    if not 0 <= mass <= MAX_MASS_KG:
+        raise InputError(src, f"body {name} has mass {mass:g} kg (need 0 to {MAX_MASS_KG:g} kg)")
+    xx, yy, zz, xy, xz, yz = inertia
+    e = np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
+    tol = 1e-9 * max(abs(e[-1]), 1e-300)
+    if e[0] < -tol or e[0] + e[1] < e[2] - tol:
+        raise InputError(src, f"body {name}: inertia {inertia.tolist()} is not physical "
+                              f"(principal moments {e.tolist()} must be >= 0 and obey the triangle inequality)")

@@ -11,6 +11,25 @@ from pathlib import Path
 
 import numpy as np
 
+from exojax.errors import InputError
+
+
+def check_output_dir(path):
+    """InputError unless ``path`` is (or can be created as) a writable directory: checked before
+    any computation by creating and removing a probe directory where the outputs will go."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(path, "output directory names an existing file")
+    base = path
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise InputError(path, f"cannot create the output directory: {base} is a file")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".exojax-probe-", dir=base))
+    except OSError as e:
+        raise InputError(path, f"output directory is not writable ({e.strerror})") from None
+
 
 @contextmanager
 def OutputDir(path):
@@ -21,6 +40,7 @@ def OutputDir(path):
     is left untouched. Subdirectories are moved as whole trees.
     """
     path = Path(path)
+    check_output_dir(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
     try:

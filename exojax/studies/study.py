@@ -4,12 +4,14 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from exojax.exo.design import check_fit
 from exojax.exo.hybrid import STRAPS, make_inputs, make_static, simulate
 from exojax.human.grf import GRF
 from exojax.human.loads import human_loads
 from exojax.human.subject import cycle_part
 from exojax.muscles.joint_reaction import SIDE_INDEX, axial, knee_force
 from exojax.muscles.recruitment import muscle_recruitment
+from exojax.studies.divergence import check_simulation
 
 
 class Study:
@@ -30,16 +32,24 @@ class Study:
             self._sim[controller] = jax.jit(lambda d, x: simulate(d, st, x, controller, dt))
         return self._sim[controller]
 
-    def run(self, case, design):
+    def run(self, case, design, source=None):
+        """One case. source: the design's file (None: the paper's design), named by errors."""
         sub = self.subject
+        user_motion = None if sub.motion.source.startswith("<") else sub.motion.source
+        blame = user_motion if case == "noexo" or source is None else source
         if case == "noexo":
             grf, tau = cycle_part(sub, human_loads(sub, use_measured=self.use_measured))
             exo = None
         else:
-            exo = cycle_part(sub, self.simulator(case)(design, self.inputs))
+            check_fit(design, self.static.fit, source or "paper design")
+            out = self.simulator(case)(design, self.inputs)
+            check_simulation(case, sub.track.time, out._asdict(), blame, out.q - self.inputs.exo_q)
+            exo = cycle_part(sub, out)
             grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
             tau = exo.tau
         so = muscle_recruitment(sub, tau, self.force_velocity)
+        check_simulation(case, sub.cycle_time, {"joint torque": tau, "GRF": grf.force,
+                                                "muscle activation": so.activation}, blame)
         result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
         result["knee_jrf"] = knee_jrf(sub, result, "l")
         return result
