@@ -222,3 +222,25 @@ def test_internal_error_is_one_line_exit_1(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err
     assert code == 1 and "Traceback (most recent call last)" in err and 'return 1 / 0' in err
     assert err.strip().splitlines()[-1].startswith("exojax: error: internal error: ZeroDivisionError")
+
+
+@pytest.mark.parametrize("case", ["five_rows", "out_is_file"])
+def test_real_cli_in_a_subprocess(tmp_path, case):
+    """The installed entry point, as a user runs it: stderr is exactly one line, exit status 2."""
+    import subprocess
+    import sys
+    args = ["--out", str(tmp_path / "out")]
+    if case == "five_rows":
+        args += ["--motion", str(_motion(tmp_path / "m.mot", n=5)), "--mass", "66"]
+    else:
+        (tmp_path / "f").write_text("")
+        args = ["--out", str(tmp_path / "f")]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    r = subprocess.run([sys.executable, "-m", "exojax.cli", "run", *args], check=False, capture_output=True, text=True,
+                       timeout=300)
+    lines = [ln for ln in r.stderr.splitlines() if not ln.startswith(("exojax: warning:", "exojax: building",
+                                                                        "exojax: HumanTrack"))]
+    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("exojax: error: "), r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    if case == "out_is_file":     # refused before any computation
+        assert "building the human model" not in r.stderr

@@ -276,3 +276,58 @@ def test_fuzz_design_file(path, data):
     assert got.keys() == ref.keys()
     for k, v in got.items():
         assert v.dtype == np.float64 and v.shape == ref[k].shape and np.all(np.isfinite(v)), k
+
+
+# ---------------------------------------------------------------- CLI arguments (in-process)
+
+class _Reached(BaseException):
+    """Raised by a stand-in prepare(): the arguments passed every check before computing."""
+
+
+_ARG = st.one_of(
+    st.tuples(st.sampled_from(["--mass", "--dt", "--cutoff", "--lead-in"]),
+              st.one_of(st.sampled_from(BAD_NUMBERS + ("0", "-1", "1e-9", "0.001", "66", "12", "0.5")),
+                        st.floats().map(repr))),
+    st.tuples(st.just("--case"), st.sampled_from(["noexo", "passive", "mic", "mac", "turbo", "", "MIC"])),
+    st.tuples(st.sampled_from(["--motion", "--grf", "--model", "--design"]),
+              st.sampled_from(["missing.mot", ".", "file.txt"])),
+    st.tuples(st.sampled_from(["--out"]), st.sampled_from(["out", "file.txt", "file.txt/sub", "a/b/c"])),
+    st.tuples(st.sampled_from(["--use-measured-grf", "--no-force-velocity", "--bogus", "-x"])),
+)
+
+
+@fuzz(60)
+@given(st.lists(_ARG, max_size=5))
+def test_fuzz_cli_arguments(path, args):
+    """Every argument vector stops with one clean line and exit status 2 before any computation,
+    or reaches the computation with values that are all valid."""
+    import contextlib
+    import io
+    from unittest import mock
+
+    from exojax.human import subject
+    from exojax.cli import main
+    root = path.parent / "cli"
+    root.mkdir(exist_ok=True)
+    (root / "file.txt").write_text("x")
+    argv = ["run"] + [str(root / a) if a in ("missing.mot", ".", "file.txt", "out", "file.txt/sub", "a/b/c")
+                      else a for pair in args for a in pair]
+    if "--out" not in argv:
+        argv += ["--out", str(root / "out")]
+
+    def prepare(motion, grf, mass, model, cutoff, dt, lead_in=0.0):
+        assert mass is None or (math.isfinite(mass) and mass > 0)
+        assert math.isfinite(cutoff) and cutoff > 0 and 0 < dt <= 0.02
+        assert math.isfinite(lead_in) and lead_in >= 0
+        raise _Reached
+    before = sorted(p.name for p in root.rglob("*"))
+    err = io.StringIO()
+    with mock.patch.object(subject, "prepare", prepare), contextlib.redirect_stderr(err):
+        try:
+            code = main(argv)
+        except _Reached:
+            code = None
+    lines = [ln for ln in err.getvalue().splitlines() if ln.startswith("exojax: error:")]
+    assert sorted(p.name for p in root.rglob("*")) == before, argv      # nothing written
+    if code is not None:
+        assert code == 2 and len(lines) == 1, (argv, err.getvalue())
