@@ -1,52 +1,66 @@
-"""Design gradients through hybrid simulation, MAC controller and static optimization (float64)."""
-import copy
+"""Gradient of the optimizer's full objective (simulation, MAC, recruitment, reserve torque,
+device-limit penalties) through the design space's smooth bounds, against central finite
+differences in float64, per parameter family, with the penalties inactive and active."""
 import warnings
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 FRAMES = slice(40, 140)   # a short horizon: 140 simulated steps, 100 in the objective
+H = 1e-5                  # central-difference step in the unconstrained variables
+WORST = {}
 
 
 @pytest.fixture(scope="module")
-def objective():
+def problem():
     from exojax.exo.design import default_design
-    from exojax.studies.objectives import activation_objective
     from exojax.human.subject import prepare
+    from exojax.studies.constraints import Limits
+    from exojax.studies.design_space import DesignSpace
+    from exojax.studies.objectives import design_objective
     from exojax.studies.study import Study
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         subject = prepare(dt=0.001)
-    f = activation_objective(Study(subject, 0.001), "mac", frames=FRAMES)
-    design = default_design()
-    value, grad = jax.jit(jax.value_and_grad(f))(design)
-    return jax.jit(f), design, value, grad
+    space = DesignSpace.load(None)
+    base = default_design()
+    z0 = jnp.asarray(space.from_design(base))
+    f = design_objective(Study(subject, 0.001), "mac", frames=FRAMES)
+
+    def loss(z, ref, limits):
+        return f(space.to_design(z, base), ref, limits)
+    vg = jax.jit(jax.value_and_grad(loss, has_aux=True))
+    fj = jax.jit(lambda z, ref, limits: loss(z, ref, limits)[0])
+    off = Limits(None, None, None, None)
+    (_, aux), _ = vg(z0, jnp.full(6, jnp.inf), off)
+    # active: every limit below the start design's peaks, every muscle above its reference
+    on = Limits(0.8 * float(aux["peak_strap"][[0, 2]].max()), 0.8 * float(aux["peak_strap"][[1, 3]].max()),
+                0.8 * float(aux["peak_actuator"].max()), 0.01)
+    ref = np.asarray(aux["smooth_peak"]) - 0.03
+    return space, z0, vg, fj, {"inactive": (np.full(6, np.inf), off), "active": (ref, on)}
 
 
-def _perturbed(design, path, index, h):
-    d = copy.deepcopy(design)
-    node = d
-    for key in path[:-1]:
-        node = node[key]
-    arr = np.array(node[path[-1]], dtype=float)
-    if index is None:
-        arr = arr + h
-    else:
-        arr[index] += h
-    node[path[-1]] = arr
-    return d
-
-
-@pytest.mark.parametrize("path,index,h", [
-    (("strap", "femur", "k"), 0, 50.0),            # femur strap fore-aft stiffness, N/m
-    (("geometry", "femur_length"), None, 1e-5),    # exo femur length change, m
-])
-def test_mac_activation_gradient_matches_central_differences(objective, path, index, h):
-    fj, design, value, grad = objective
-    g = np.asarray(grad[path[0]][path[1]] if len(path) == 2 else grad[path[0]][path[1]][path[2]])
-    g = float(g if index is None else g[index])
-    fd = (float(fj(_perturbed(design, path, index, h))) - float(fj(_perturbed(design, path, index, -h)))) / (2 * h)
-    assert np.isfinite(value) and np.isfinite(g)
-    assert abs(fd) > 0
-    assert g == pytest.approx(fd, rel=1e-3)
+@pytest.mark.parametrize("penalties", ["inactive", "active"])
+@pytest.mark.parametrize("family", ["strap_stiffness", "strap_damping", "strap_sites", "femur_length",
+                                    "lateral_offsets", "actuator_sites"])
+def test_objective_gradient_matches_central_differences(problem, family, penalties):
+    space, z0, vg, fj, cases = problem
+    ref, limits = cases[penalties]
+    (value, aux), g = vg(z0, ref, limits)
+    assert (float(aux["penalty"]) > 0) == (penalties == "active")
+    sl = space.family_slices()[family]
+    # every component of the family on its own, and one random direction in it
+    dirs = list(np.eye(space.size)[sl]) + [np.zeros(space.size)]
+    dirs[-1][sl] = np.random.default_rng(0).normal(size=sl.stop - sl.start)
+    errs = []
+    for v in dirs:
+        v = jnp.asarray(v / np.linalg.norm(v))
+        fd = (float(fj(z0 + H * v, ref, limits)) - float(fj(z0 - H * v, ref, limits))) / (2 * H)
+        ad = float(g @ v)
+        errs.append(abs(ad - fd) / max(abs(fd), 1e-3 * float(jnp.linalg.norm(g))))
+    WORST[(family, penalties)] = max(errs)
+    print(f"\n{family} ({penalties}): worst relative error {max(errs):.2e} over {len(dirs)} directions")
+    assert np.isfinite(float(value))
+    assert max(errs) <= 1e-4

@@ -6,6 +6,8 @@ values. The paper's actuators are ideal +-4000 N.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax.numpy as jnp
 
 from exojax.exo.hybrid import STRAPS
@@ -33,3 +35,51 @@ def violations(exo, limits=None, actuator_limit=ACTUATOR_LIMIT_N):
     strap, actuator = peak_forces(exo)
     return (jnp.maximum(strap / strap_limits(limits) - 1.0, 0.0),
             jnp.maximum(actuator / actuator_limit - 1.0, 0.0))
+
+
+# --- penalties for design optimization (exojax optimize) ----------------------------------
+
+PENALTY_WEIGHT = 100.0     # per (relative violation)^2
+FORCE_TEMPERATURE = 0.005  # smooth max of peak / limit: at most 0.5 % x log(frames) above the true peak
+MUSCLE_RISE = 0.01         # largest rise of a muscle's peak activation over the start design
+RISE_SCALE = 0.1           # activation scale of the muscle-rise penalty
+
+
+class Limits(NamedTuple):
+    """Configurable device limits of the optimizer (None: that limit is off)."""
+    femur: float | None = COMFORT_LIMITS_N["femur"]      # N, peak strap force magnitude
+    tibia: float | None = COMFORT_LIMITS_N["tibia"]
+    actuator: float | None = ACTUATOR_LIMIT_N            # N, peak |actuator force|
+    muscle_rise: float | None = MUSCLE_RISE              # activation, over the start design
+    weight: float = PENALTY_WEIGHT
+
+
+def as_numbers(limits):
+    """Limits with every field a number (inf where a limit is off), for use as a jit argument."""
+    return Limits(*(jnp.inf if v is None else v for v in limits))
+
+
+def smooth_peak_forces(exo, limits):
+    """Smooth (log-sum-exp, never below the true) peaks over time of strap force magnitude (4,)
+    and |actuator force| (6,), each relative to its limit (1 = at the limit); differentiable.
+    A limit of None gives zeros."""
+    from exojax.muscles.static_optimization import smooth_max
+    limits = as_numbers(limits)
+    strap_lim = jnp.stack([jnp.asarray(getattr(limits, n.split("_")[0]), float) for n in STRAPS])
+    act_lim = limits.actuator
+    mag = jnp.sqrt(jnp.sum(exo.strap ** 2, axis=-1) + 1e-6)                 # (T, 4), N
+    strap = smooth_max(mag / strap_lim, FORCE_TEMPERATURE, axis=0)
+    act = smooth_max(jnp.sqrt(exo.actuator ** 2 + 1e-6) / act_lim, FORCE_TEMPERATURE, axis=0)
+    return strap, act
+
+
+def penalty(exo, limits, smooth_muscle_peak=None, reference=None):
+    """weight x sum of squared relative violations: smooth strap and actuator peaks over their
+    limits, and (with a reference) smooth muscle peaks over reference + muscle_rise."""
+    strap, act = smooth_peak_forces(exo, limits)
+    v = jnp.sum(jnp.maximum(strap - 1.0, 0.0) ** 2) + jnp.sum(jnp.maximum(act - 1.0, 0.0) ** 2)
+    limits = as_numbers(limits)
+    if reference is not None:
+        rise = smooth_muscle_peak - (jnp.asarray(reference) + limits.muscle_rise)
+        v = v + jnp.sum(jnp.maximum(rise / RISE_SCALE, 0.0) ** 2)
+    return limits.weight * v

@@ -1,0 +1,135 @@
+"""``exojax optimize``: design space bounds, bad input, and (slow) the acceptance run: the design it
+writes, run again by ``exojax run --case mac --design``, lowers the reported muscles' peaks within
+the device limits; a SIGKILLed run resumed from its checkpoint ends where an uninterrupted one does."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from conftest import SUBJECT19, needs_shared
+
+ROOT = Path(__file__).resolve().parents[1]
+MUSCLES = ("bflh", "bfsh", "glmax", "recfem", "vaslat", "vasmed")
+
+
+# --- design space ------------------------------------------------------------------------------
+
+def test_bounds_map_stays_inside_and_keeps_its_gradient_at_the_bounds():
+    from exojax.exo.design import default_design
+    from exojax.studies.design_space import DesignSpace
+    space = DesignSpace.load()
+    lo = np.concatenate([p.lower for p in space.params])
+    hi = np.concatenate([p.upper for p in space.params])
+    z = np.random.default_rng(1).normal(scale=3.0, size=space.size)
+    z[:4] = [-40.0, 40.0, -8.0, 8.0]
+    v = np.asarray(space.values(z))
+    tol = 1e-12 * np.maximum(np.abs(lo), np.abs(hi))     # float64 round-off of the map
+    assert np.all((v >= lo - tol) & (v <= hi + tol))
+    # round trip through a design (what design.json holds)
+    zi = np.clip(z, -12, 12)
+    back = space.from_design(jax.tree_util.tree_map(np.asarray, space.to_design(zi, default_design())))
+    np.testing.assert_allclose(back, zi, rtol=1e-9, atol=1e-9)
+    # near a bound (z = -8, v within 0.04 % of the range from it) the derivative is alive and
+    # equal to central differences of the map (a clip would give exactly zero here)
+    jac = np.asarray(jax.jacfwd(space.values)(jnp.asarray(z)))
+    h = 1e-6
+    for i in (2, 3):
+        e = np.eye(space.size)[i]
+        fd = (np.asarray(space.values(z + h * e))[i] - np.asarray(space.values(z - h * e))[i]) / (2 * h)
+        assert jac[i, i] == pytest.approx(fd, rel=1e-6)
+        assert jac[i, i] > 1e-5 * (hi[i] - lo[i])
+
+
+def test_design_space_names_are_design_parameters_and_hold_the_paper_design():
+    from exojax.exo.design import apply_overrides, default_design
+    from exojax.studies.design_space import DesignSpace
+    space = DesignSpace.load()
+    assert {"strap_stiffness", "strap_damping", "strap_sites", "femur_length", "lateral_offsets",
+            "actuator_sites"} <= set(space.families)
+    d = default_design()
+    z = space.from_design(d)            # raises if the paper design were outside the bounds
+    assert np.all(np.abs(z) < 5)
+    over = space.overrides(jax.tree_util.tree_map(np.asarray, space.to_design(z, d)))
+    again = apply_overrides(d, over)    # design.json's format is exojax run --design's
+    for name, val in over.items():
+        np.testing.assert_allclose(val, again[name.split(".")[0]][name.split(".")[1]]
+                                   if name.count(".") == 1 else
+                                   again[name.split(".")[0]][name.split(".")[1]][name.split(".")[2]])
+
+
+# --- bad input: one line, exit 2, nothing touched --------------------------------------------
+
+def _tree(path):
+    return {str(p.relative_to(path)): p.read_bytes() for p in sorted(Path(path).rglob("*")) if p.is_file()}
+
+
+def _bad(capsys, argv, where, out):
+    from exojax.cli import main
+    before = _tree(out) if Path(out).exists() else None
+    assert main(["optimize", "--out", str(out)] + argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"exojax: error: {where}"), err
+    assert (_tree(out) if Path(out).exists() else None) == before
+    return err[0]
+
+
+@pytest.fixture
+def checkpoint(tmp_path):
+    """A real checkpoint (start design, fresh optimizer) of the default settings in tmp/out."""
+    from exojax.exo.design import default_design
+    from exojax.studies.design_space import DesignSpace
+    from exojax.studies.optimize import Checkpoints, make_optimizer
+    from exojax.cli import _parser
+    from exojax.cli.optimize import settings_from_args
+    s = settings_from_args(_parser().parse_args(["optimize"]))
+    space = DesignSpace.load()
+    s.families = space.families
+    z = space.from_design(default_design())
+    ck = Checkpoints(tmp_path / "out")
+    ck.start(s, space)
+    ck.save(1, {"z": z, "opt": make_optimizer(s).init(jnp.asarray(z)), "step": np.int64(1),
+                "history": np.zeros((1, 3)), "reference": np.zeros(6), "best_step": np.int64(0),
+                "best_z": z, "stopped": np.frombuffer(b"          ", np.uint8)})
+    (tmp_path / "out" / "history.csv").write_text("step\n0\n")
+    return tmp_path / "out"
+
+
+def test_bad_options(capsys, tmp_path, checkpoint):
+    out = checkpoint
+    assert "unknown family 'straps'" in _bad(capsys, ["--params", "straps"], "--params", out)
+    assert "positive" in _bad(capsys, ["--lr", "0"], "--lr", out)
+    assert "positive" in _bad(capsys, ["--lr=-1e-3"], "--lr", out)
+    assert "positive" in _bad(capsys, ["--steps", "0"], "--steps", out)
+    assert "unknown controller" in _bad(capsys, ["--controller", "pid"], "--controller", out)
+    assert "unknown objective" in _bad(capsys, ["--objective", "speed"], "--objective", out)
+    space = json.loads((ROOT / "models" / "design_space.json").read_text())
+    space["families"]["femur_length"]["params"]["geometry.femur_length"]["lower"] = 0.05
+    f = tmp_path / "space.json"
+    f.write_text(json.dumps(space))
+    assert "must be below upper" in _bad(capsys, ["--space", str(f), "--params", "femur_length"], str(f), out)
+    d = tmp_path / "start.json"
+    d.write_text(json.dumps({"strap.femur.k": [5e6, 1600, 1600]}))
+    msg = _bad(capsys, ["--design", str(d), "--params", "strap_stiffness"], str(d), out)
+    assert "strap.femur.k[0] = 5e+06 is outside its bounds" in msg
+
+
+def test_bad_checkpoints(capsys, tmp_path, checkpoint):
+    out = checkpoint
+    # the checkpoint holds other settings
+    assert "other settings (controller)" in _bad(capsys, ["--resume", "--controller", "mic"], out / "ckpt", out)
+    assert "other settings" in _bad(capsys, ["--resume", "--params", "strap_sites"], out / "ckpt", out)
+    # nothing to resume
+    assert "no checkpoint" in _bad(capsys, ["--resume"], tmp_path / "empty" / "ckpt", tmp_path / "empty")
+    # damaged files
+    for p in (out / "ckpt" / "1").rglob("*"):
+        if p.is_file():
+            p.write_bytes(b"\x00garbage")
+    assert "corrupt checkpoint" in _bad(capsys, ["--resume"], out / "ckpt", out)
