@@ -305,8 +305,8 @@ def test_fuzz_cli_arguments(path, args):
     import io
     from unittest import mock
 
-    from exojax.human import subject
     from exojax.cli import main
+    from exojax.human import subject
     root = path.parent / "cli"
     root.mkdir(exist_ok=True)
     (root / "file.txt").write_text("x")
