@@ -83,16 +83,33 @@ def test_foot_strikes_synthetic():
         one_cycle(s[:1])
 
 
+def _strikes_from_raw_file(path, column, threshold=50.0, off=3):
+    """Reference: the file parsed by numpy (not read_grf), loaded runs found by array logic, and
+    each rise through the threshold after >= ``off`` unloaded samples located by np.interp."""
+    lines = path.read_text().splitlines()
+    skip = [ln.strip() for ln in lines].index("endheader") + 1
+    raw = np.genfromtxt(path, names=True, skip_header=skip, delimiter="\t")
+    t, fy = raw["time"], raw[column]
+    on = fy >= threshold
+    rises = np.flatnonzero(on[1:] & ~on[:-1]) + 1
+    rises = [i for i in rises if i >= off and not on[i - off:i].any()]
+    return np.array([np.interp(threshold, fy[i - 1:i + 1], t[i - 1:i + 1]) for i in rises])
+
+
 @needs_shared
 @pytest.mark.shared
 def test_foot_strikes_shared_grf():
     from exojax.io.opensim import read_grf
 
-    g = read_grf(SUBJECT19 / "ID" / "run400_grf.mot")
+    path = SUBJECT19 / "ID" / "run400_grf.mot"
+    g = read_grf(path)
     left = foot_strikes_from_grf(g.time, g.force["l"][:, 1])
     right = foot_strikes_from_grf(g.time, g.force["r"][:, 1])
-    np.testing.assert_allclose(left, [1.0056, 1.6765, 2.3529], atol=2e-3)
-    np.testing.assert_allclose(right, [1.3379, 2.0086], atol=2e-3)  # the rise at the first sample is not counted
+    ref_l = _strikes_from_raw_file(path, "ground_force_calcn_l_vy")
+    ref_r = _strikes_from_raw_file(path, "ground_force_calcn_r_vy")
+    assert len(ref_l) == 3 and len(ref_r) == 2      # the rise at the first sample is not counted
+    np.testing.assert_allclose(left, ref_l, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(right, ref_r, rtol=0, atol=1e-9)
     periods = np.diff(left)
     assert np.all((0.6 < periods) & (periods < 0.8))
     start, end = one_cycle(left)
