@@ -1,21 +1,128 @@
-"""Muscle recruitment of a subject's joint torques (the moving leg coordinates, all 80 muscles)."""
+"""Muscle recruitment of a subject's joint torques (the moving leg coordinates, all 80 muscles).
+
+Two methods (``method``):
+
+* ``static``: the paper's static optimization, frame by frame, rigid tendons
+  (exojax.muscles.static_optimization), unchanged.
+* ``dynamic``: one convex QP over the whole cycle with first-order activation dynamics
+  (tau_act 15 ms, tau_deact 60 ms; nodes every ``mesh`` s, exojax.muscles.dynamic_optimization),
+  the two legs solved as independent groups (vmapped), and compliant tendons for the long-tendon
+  muscles (``tendon='compliant'``): a first solve with the isometric capacity F0 FL gives the
+  tendon force history, from which the fibre length and velocity follow (exojax.muscles.tendon);
+  the second solve uses that compliant-tendon F0 FL FV capacity. (A fixed-point iteration of
+  the two steps does not converge: the fibre velocity depends on dF/dt, which the next solve
+  changes freely.)
+"""
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import jax
 import jax.numpy as jnp
+import numpy as np
 
+from exojax.errors import InputError
+from exojax.muscles.activation_dynamics import MESH, make_mesh
+from exojax.muscles.dynamic_optimization import recruit_dynamic
 from exojax.muscles.static_optimization import recruit
+from exojax.muscles.tendon import capacity, fibre_state, muscle_params
+
+METHODS = ("static", "dynamic")
+TENDONS = ("rigid", "compliant")
+COMPLIANT_RATIO = 2.0    # compliant where tendon slack length / optimal fibre length >= this
 
 
-def muscle_recruitment(subject, tau, force_velocity=True, frames=None):
-    """Static optimization over the moving leg coordinates (both legs, all 80 muscles), on the
-    reported cycle (or the track ``frames`` slice); tau has one row per frame.
+class Groups(NamedTuple):
+    muscles: np.ndarray   # (G, Mg) muscle columns of each independent group (leg)
+    coords: np.ndarray    # (G, Jg) columns of the recruitment coordinates; J_all = padding
 
-    force_velocity=False uses the isometric capacity F0*FL(l): with a rigid tendon the whole
+
+def leg_groups(subject):
+    """The legs as independent recruitment groups (no muscle of one leg spans the other's
+    coordinates: checked on the moment arms); one group of everything otherwise."""
+    human, idx = subject.human, subject.so_coords
+    names = [human.coords[i - 6] for i in idx]
+    R = np.abs(subject.track.moment_arm[:, idx]).max(axis=0)          # (J, M)
+    mus, crd = [], []
+    for s in ("r", "l"):
+        m = [i for i, n in enumerate(human.muscles) if n.endswith(f"_{s}")]
+        c = [j for j, n in enumerate(names) if n.endswith(f"_{s}")]
+        mus.append(m)
+        crd.append(c)
+    covered = sorted(sum(mus, [])) == list(range(len(human.muscles))) and sorted(sum(crd, [])) == list(range(len(idx)))
+    cross = any(R[np.ix_(crd[1 - g], mus[g])].max(initial=0.0) > 0 for g in range(2)) if covered else True
+    if cross or len(set(map(len, mus))) != 1:
+        return Groups(np.arange(len(human.muscles))[None], np.arange(len(idx))[None])
+    J = max(map(len, crd))
+    crd = [c + [len(idx)] * (J - len(c)) for c in crd]
+    return Groups(np.asarray(mus), np.asarray(crd))
+
+
+def compliant_muscles(params, ratio=None):
+    """(M,) bool: muscles whose tendon slack length is at least ``ratio`` (default
+    COMPLIANT_RATIO) optimal fibre lengths."""
+    return params.LT / params.L0 >= (COMPLIANT_RATIO if ratio is None else ratio)
+
+
+def _grouped(groups, tau, R, fmax, fp, solve):
+    """Solve each group (vmapped) and scatter back to (T, M) / (T, J)."""
+    gm, gc = jnp.asarray(groups.muscles), jnp.asarray(groups.coords)
+    tg = jax.vmap(lambda c: jnp.take(tau, c, axis=1, mode="fill", fill_value=0.0))(gc)
+    Rg = jax.vmap(lambda c, m: jnp.take(jnp.take(R, c, axis=1, mode="fill", fill_value=0.0), m, axis=2))(gc, gm)
+    out = jax.vmap(solve)(tg, Rg, fmax[:, gm].transpose(1, 0, 2), fp[:, gm].transpose(1, 0, 2))
+    T, M, J = tau.shape[0], fmax.shape[1], tau.shape[1]
+    a = jnp.zeros((T, M)).at[:, gm.reshape(-1)].set(out.activation.transpose(1, 0, 2).reshape(T, -1))
+    f = jnp.zeros((T, M)).at[:, gm.reshape(-1)].set(out.force.transpose(1, 0, 2).reshape(T, -1))
+    res = jnp.zeros((T, J)).at[:, gc.reshape(-1)].set(out.residual.transpose(1, 0, 2).reshape(T, -1), mode="drop")
+    return type(out)(a, f, res, jnp.sum(out.cost, axis=0))
+
+
+def dynamic_recruitment(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, compliant=None,
+                        force_velocity=True, w=100.0, iters=30):
+    """Dynamic recruitment (see the module docstring) on arrays: tau (T, J), R (T, J, M),
+    fiso (T, M) rigid-tendon F0 FL, fp (T, M) rigid-tendon passive force, l_mt / v_mt (T, M)
+    muscle-tendon length and velocity; compliant (M,) bool or None for rigid tendons."""
+    def solve(t, r, fm, p):
+        return recruit_dynamic(t, r, fm, p, mesh, w, iters)
+
+    if compliant is None:
+        fmax = capacity(params, *fibre_state(params, l_mt, v_mt), force_velocity)[0] if force_velocity else fiso
+        return _grouped(groups, tau, R, fmax, fp, solve)
+    first = _grouped(groups, tau, R, fiso, fp, solve)
+    l_m, v_m = fibre_state(params, l_mt, v_mt, first.force, dt, compliant)
+    fmax, fpc = capacity(params, l_m, v_m, force_velocity)
+    return _grouped(groups, tau, R, fmax, fpc, solve)
+
+
+_dynamic_jit = jax.jit(dynamic_recruitment, static_argnames=("force_velocity", "iters"))
+
+
+def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="static",
+                       tendon="compliant", mesh=MESH):
+    """Recruitment over the moving leg coordinates (both legs, all 80 muscles), on the reported
+    cycle (or the track ``frames`` slice); tau has one row per frame.
+
+    method: 'static' (the paper's method, rigid tendons) or 'dynamic' (activation dynamics over
+    the cycle; tendon 'compliant' or 'rigid'; mesh: node spacing, s). force_velocity=False uses
+    the isometric capacity F0*FL(l) (rigid tendon): with a rigid tendon the whole
     muscle-tendon velocity is attributed to the fibres, which understates the force of
     long-tendon muscles (soleus, gastrocnemii) in running push-off.
     """
+    if method not in METHODS:
+        raise InputError("--recruitment", f"unknown method '{method}' (choose from {', '.join(METHODS)})")
     tr, idx = subject.track, subject.so_coords
     cyc = subject.cycle if frames is None else frames
-    fmax = tr.fmax if force_velocity else tr.fmax_isometric
-    return recruit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(fmax[cyc]),
-                   jnp.asarray(tr.fpassive[cyc]))
+    if method == "static":
+        fmax = tr.fmax if force_velocity else tr.fmax_isometric
+        return recruit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(fmax[cyc]),
+                       jnp.asarray(tr.fpassive[cyc]))
+    if tendon not in TENDONS:
+        raise InputError("--tendon", f"unknown tendon model '{tendon}' (choose from {', '.join(TENDONS)})")
+    params = muscle_params(subject.human.model)
+    dt = float(tr.time[1] - tr.time[0])
+    T = len(tr.time[cyc])
+    compliant = compliant_muscles(params) if tendon == "compliant" and force_velocity else None
+    return _dynamic_jit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(tr.fmax_isometric[cyc]),
+                        jnp.asarray(tr.fpassive[cyc]), jnp.asarray(tr.muscle_length[cyc]),
+                        jnp.asarray(tr.muscle_velocity[cyc]), params, leg_groups(subject),
+                        make_mesh(T, dt, mesh), dt, compliant, force_velocity)

@@ -1,0 +1,166 @@
+"""MocoInverse on Hamner & Delp subject 19 (run400, one left gait cycle): a reference for exojax's
+muscle recruitment. Not a project dependency: run it with OpenSim from its own venv, e.g.
+
+    python3 -m venv /tmp/osim-venv && /tmp/osim-venv/bin/pip install opensim==4.6 numpy scipy
+    nice /tmp/osim-venv/bin/python experiments/moco_inverse_reference.py solve --tendon rigid
+    /tmp/osim-venv/bin/python experiments/moco_inverse_reference.py analyze --tendon rigid
+
+`solve` writes the MocoInverse solution (.sto) and its wall time to --work; `analyze` reads it back
+and writes a small JSON (activations of the reported muscles, saturation count, reserves per
+coordinate, axial knee joint reaction force in the tibia frame, solve time) to
+tests/data/moco_inverse_subject19_<tendon>.json, which the tests compare against without
+re-solving. Model: the subject's own final.osim (92 Thelen muscles) with DeGrooteFregly2016
+muscles, passive fibre forces off, active force-length width x1.5, reserves of optimal force 1 Nm
+on every coordinate (as in OpenSim's exampleMocoInverse), measured GRF as external loads,
+kinematics low-passed at 12 Hz (exojax's default cutoff), 0.02 s mesh.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data" / "hamner2013" / "subject19"
+CYCLE = (1.006, 1.676)   # left strike to left strike, run400 (exojax.human.subject.find_cycle)
+MUSCLES = {   # exojax's reported groups (left leg) -> gait2392 names in final.osim
+    "bflh": ["bifemlh_l"], "bfsh": ["bifemsh_l"], "glmax": ["glut_max1_l", "glut_max2_l", "glut_max3_l"],
+    "recfem": ["rect_fem_l"], "vaslat": ["vas_lat_l"], "vasmed": ["vas_med_l"], "soleus": ["soleus_l"],
+    "gasmed": ["med_gas_l"]}
+LEG_COORDS = [f"{c}_{s}" for s in "rl" for c in ("hip_flexion", "hip_adduction", "hip_rotation",
+                                                 "knee_angle", "ankle_angle", "subtalar_angle", "mtp_angle")]
+
+
+def external_loads_xml(path):
+    forces = "".join(f"""
+      <ExternalForce name="grf_{s}">
+        <applied_to_body>calcn_{s}</applied_to_body>
+        <force_expressed_in_body>ground</force_expressed_in_body>
+        <point_expressed_in_body>ground</point_expressed_in_body>
+        <force_identifier>ground_force_calcn_{s}_v</force_identifier>
+        <point_identifier>ground_force_calcn_{s}_p</point_identifier>
+        <torque_identifier>ground_force_calcn_{s}_m</torque_identifier>
+      </ExternalForce>""" for s in "rl")
+    path.write_text(f"""<?xml version="1.0" encoding="UTF-8" ?>
+<OpenSimDocument Version="40000">
+  <ExternalLoads name="grf">
+    <objects>{forces}
+    </objects>
+    <datafile>{DATA / 'ID' / 'run400_grf.mot'}</datafile>
+  </ExternalLoads>
+</OpenSimDocument>
+""")
+
+
+def model_processor(osim, work, tendon):
+    loads = work / "external_loads.xml"
+    external_loads_xml(loads)
+    model = osim.Model(str(DATA / "Models" / "final.osim"))
+    for c in model.getCoordinateSet():   # locked coordinates break MocoInverse; the motion holds them
+        c.set_locked(False)
+    mp = osim.ModelProcessor(model)
+    mp.append(osim.ModOpAddExternalLoads(str(loads)))
+    if tendon == "rigid":
+        mp.append(osim.ModOpIgnoreTendonCompliance())
+    mp.append(osim.ModOpReplaceMusclesWithDeGrooteFregly2016())
+    mp.append(osim.ModOpIgnorePassiveFiberForcesDGF())
+    mp.append(osim.ModOpScaleActiveFiberForceCurveWidthDGF(1.5))
+    if tendon == "compliant":
+        mp.append(osim.ModOpUseImplicitTendonComplianceDynamicsDGF())
+    mp.append(osim.ModOpAddReserves(1.0))
+    return mp
+
+
+def kinematics(osim):
+    tp = osim.TableProcessor(str(DATA / "IK" / "run400_ik.mot"))
+    tp.append(osim.TabOpLowPassFilter(12))
+    tp.append(osim.TabOpUseAbsoluteStateNames())
+    return tp
+
+
+def solve(args):
+    import opensim as osim
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    inv = osim.MocoInverse()
+    inv.setName(f"subject19_{args.tendon}")
+    inv.setModel(model_processor(osim, work, args.tendon))
+    inv.setKinematics(kinematics(osim))
+    inv.set_initial_time(CYCLE[0])
+    inv.set_final_time(CYCLE[1])
+    inv.set_mesh_interval(args.mesh)
+    inv.set_kinematics_allow_extra_columns(True)
+    t0 = time.perf_counter()
+    sol = inv.solve()
+    wall = time.perf_counter() - t0
+    moco = sol.getMocoSolution()
+    moco.unseal()
+    moco.write(str(work / f"solution_{args.tendon}.sto"))
+    (work / f"solve_{args.tendon}.json").write_text(json.dumps(
+        {"wall_s": wall, "mesh_interval_s": args.mesh, "success": bool(moco.success()),
+         "status": moco.getStatus(), "iterations": int(moco.getNumIterations()),
+         "threads": os.cpu_count()}))
+    print(f"solved in {wall:.0f} s, status {moco.getStatus()}")
+
+
+def analyze(args):
+    import opensim as osim
+    work = Path(args.work)
+    meta = json.loads((work / f"solve_{args.tendon}.json").read_text())
+    traj = osim.MocoTrajectory(str(work / f"solution_{args.tendon}.sto"))
+    model = model_processor(osim, work, args.tendon).process()
+    model.initSystem()
+    kin = kinematics(osim).process(model)
+    model.addComponent(osim.PositionMotion.createFromTable(model, kin, False))
+    model.finalizeConnections()
+    model.initSystem()
+    t = np.asarray(traj.getTimeMat())
+    names = list(traj.getStateNames())
+    act = {n.split("/")[2]: np.asarray(traj.getStateMat(n)) for n in names if n.endswith("/activation")}
+    ctrl = {n: np.asarray(traj.getControlMat(n)) for n in traj.getControlNames()}
+    reserves = {}
+    for c in LEG_COORDS:
+        key = [n for n in ctrl if n.endswith(f"reserve_jointset_{c.rsplit('_', 1)[0]}_{c[-1]}_{c}")
+               or n.endswith(f"_{c}")]
+        if key:
+            reserves[c] = ctrl[key[0]]   # optimal force 1 Nm: control = torque in Nm
+    joint = "knee_l"
+    tab = osim.analyzeMocoTrajectorySpatialVec(model, traj, [f".*{joint}\\|reaction_on_child"])
+    rot = osim.analyzeMocoTrajectoryRotation(model, traj, [".*tibia_l\\|rotation"])
+    F = np.array([[tab.getDependentColumnAtIndex(0)[i].get(1).get(k) for k in range(3)]
+                  for i in range(tab.getNumRows())])
+    R = [rot.getDependentColumnAtIndex(0)[i] for i in range(rot.getNumRows())]
+    axial = np.array([sum(F[i, k] * R[i].get(k, 1) for k in range(3)) for i in range(len(R))])
+    bw = model.getTotalMass(model.getWorkingState()) * 9.81
+    out = {
+        "source": "experiments/moco_inverse_reference.py (OpenSim " + osim.__version__ + ")",
+        "tendon": args.tendon, "cycle_s": list(CYCLE), "solve": meta, "time": t.tolist(),
+        "body_weight_n": bw, "n_muscles": len(act),
+        "saturated_099": int(sum(a.max() >= 0.99 for a in act.values())),
+        "activation": {g: np.max([act[m] for m in ms], axis=0).tolist() for g, ms in MUSCLES.items()},
+        "reserve_nm": {c: v.tolist() for c, v in reserves.items()},
+        "reserve_peak_nm": {c: float(np.abs(v).max()) for c, v in reserves.items()},
+        "knee_axial_l_bw": (axial / bw).tolist(),
+        "knee_axial_peak_bw": float(np.abs(axial).max() / bw)}
+    dest = ROOT / "tests" / "data" / f"moco_inverse_subject19_{args.tendon}.json"
+    dest.parent.mkdir(exist_ok=True)
+    dest.write_text(json.dumps(out, indent=1))
+    print(json.dumps({k: out[k] for k in ("saturated_099", "reserve_peak_nm", "knee_axial_peak_bw")}))
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("stage", choices=("solve", "analyze"))
+    p.add_argument("--tendon", choices=("rigid", "compliant"), default="rigid")
+    p.add_argument("--mesh", type=float, default=0.02)
+    p.add_argument("--work", default="/tmp/moco_subject19")
+    args = p.parse_args()
+    solve(args) if args.stage == "solve" else analyze(args)
+
+
+if __name__ == "__main__":
+    main()
