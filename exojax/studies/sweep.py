@@ -18,7 +18,11 @@ import numpy as np
 
 from exojax.errors import InputError
 from exojax.exo.design import stack_designs
+from exojax.human.grf import GRF
+from exojax.human.subject import cycle_part
+from exojax.muscles.recruitment import muscle_recruitment
 from exojax.studies import constraints
+from exojax.studies.study import knee_jrf
 from exojax.studies.sweep_spec import resolve, spec_digest
 
 MEMORY_FRACTION = 0.4     # share of the available memory one chunk may use
@@ -83,7 +87,7 @@ class Engine:
             study = self.study
 
             def one(design):
-                r = study.run(controller, design)
+                r = case_result(study, controller, design)
                 r["strap_peak"], _ = constraints.peak_forces(r["exo"])
                 r["strap_excess"], r["actuator_excess"] = constraints.violations(r["exo"])
                 return r
@@ -117,6 +121,18 @@ class Engine:
             row.update(limit_columns(r["strap_peak"], r["strap_excess"], r["actuator_excess"]))
             rows.append(row)
         return rows
+
+
+def case_result(study, controller, design):
+    """Study.run's traced part for one exo case (no host-side checks, so it vmaps): simulation,
+    recruitment and knee joint reaction force over the reported cycle."""
+    sub = study.subject
+    exo = cycle_part(sub, study.simulator(controller)(design, study.inputs))
+    grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
+    so = muscle_recruitment(sub, exo.tau, study.force_velocity)
+    r = {"grf": grf, "tau": exo.tau, "recruitment": so, "exo": exo}
+    r["knee_jrf"] = knee_jrf(sub, r, "l")
+    return r
 
 
 def limit_columns(strap_peak, strap, actuator):
