@@ -209,14 +209,21 @@ def main():
     sub = prepare(dt=0.001, lead_in=1.0)
     study = Study(sub, 0.001)
     ints = lambda s: [int(v) for v in s.split(",") if v]  # noqa: E731
-    rates = section_throughput(rep, study, ints(args.batches), ints(args.so_batches))
-    per_step = section_step(rep, study)
-    section_naive(rep, study, per_step, args.naive_steps)
-    section_noexo(rep, prepare(dt=0.001))
-    section_cache(rep)
-    section_gradient(rep, Study(prepare(dt=0.002, lead_in=0.2), 0.002))
-    section_recruitment(rep)
-    best = max(v for (so, _), v in rates.items() if so) if any(so for so, _ in rates) else float("nan")
+
+    def section(fn, *a):
+        try:
+            return fn(rep, *a)
+        except Exception as e:   # one failing section must not lose the others
+            rep.add(f"## {fn.__name__}: failed ({type(e).__name__}: {' '.join(str(e).split())[:200]})", "")
+    rates = section(section_throughput, study, ints(args.batches), ints(args.so_batches)) or {}
+    per_step = section(section_step, study)
+    if per_step:
+        section(section_naive, study, per_step, args.naive_steps)
+    section(section_noexo, prepare(dt=0.001))
+    section(section_cache)
+    section(section_gradient, Study(prepare(dt=0.002, lead_in=0.2), 0.002))
+    section(section_recruitment)
+    best = max([v for (so, _), v in rates.items() if so] or [float("nan")])
     rep.add("## Headline", "",
             f"- MAC with recruitment: best {best:.2f} designs/s -> 1,000 designs in {1000 / best:.0f} s "
             "(target: <= 100 s, >= 10 designs/s).",

@@ -32,12 +32,11 @@ def add_arguments(p):
     p.add_argument("--no-plots", action="store_true", help="write the table only")
 
 
-def _design_overrides(path):
-    if path is None:
-        return {}
+def _base_design(path):
+    """(design, its overrides as JSON) from --design; load_design validates names and values."""
     from exojax.exo.design import load_design
-    load_design(path)                      # validates names, shapes and values
-    return json.loads(Path(path).read_text())
+    design = load_design(path)
+    return design, ({} if path is None else json.loads(Path(path).read_text()))
 
 
 def main(args):
@@ -56,10 +55,9 @@ def main(args):
         raise InputError("--chunk", f"chunk size must be positive, got {args.chunk}")
     if not args.lead_in >= 0:
         raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
-    overrides = _design_overrides(args.design)
-    from exojax.exo.design import load_design
+    base, overrides = _base_design(args.design)
     spec = make_spec(args.grid, args.ranges, args.samples, args.sampling, args.seed, force=args.force,
-                     base=load_design(args.design))
+                     base=base)
     if args.out.exists() and not args.out.is_dir():
         raise InputError(args.out, "exists and is not a directory")
     setup = Setup(_abs(args.motion), _abs(args.grf), args.mass, _abs(args.model), args.cutoff, args.dt,
@@ -70,9 +68,9 @@ def main(args):
     if not args.no_plots:
         from exojax.report.sweep_plots import sweep_figures
         sweep_figures(args.out / "plots", table, spec)
-    rate = stats["computed"] * stats["chunk"] / stats["compute_s"] if stats["computed"] else float("nan")
+    rate = stats["designs_computed"] / stats["compute_s"] if stats["computed"] else float("nan")
     progress(f"sweep: {stats['computed']} chunks computed, {stats['skipped']} already done "
-             f"(chunk {stats['chunk']} designs, {rate:.2f} designs/s); table {args.out / 'sweep.parquet'}")
+             f"(chunk {stats['chunk']} designs, {rate:.2f} designs/s warm); table {args.out / 'sweep.parquet'}")
 
 
 def _abs(p):

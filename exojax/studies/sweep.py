@@ -43,7 +43,7 @@ class Setup:
     base_design: dict = field(default_factory=dict)   # design overrides (JSON), as in --design
 
     def to_json(self):
-        return {k: v for k, v in self.__dict__.items()}
+        return dict(self.__dict__)
 
 
 def design_batch(base, names, values):
@@ -64,7 +64,7 @@ def design_batch(base, names, values):
 class Engine:
     """A subject's Study and the compiled batched case function of each controller."""
 
-    def __init__(self, setup, progress=None):
+    def __init__(self, setup):
         from exojax.exo.design import apply_overrides, default_design
         from exojax.human.subject import prepare
         from exojax.studies.study import Study
@@ -261,7 +261,7 @@ def run_sweep(out, spec, setup, controllers, summarize, chunk=None, ray_address=
     jobs = [(c, k) for c in controllers for k in range(-(-len(values) // chunk))]
     todo = [j for j in jobs if not chunk_path(out, *j).exists()]
     stats = {"chunks": len(jobs), "computed": 0, "skipped": len(jobs) - len(todo), "chunk": chunk,
-             "designs": len(values) * len(controllers)}
+             "designs": len(values) * len(controllers), "designs_computed": 0}
 
     def finish(job, rows):
         c, k = job
@@ -270,6 +270,7 @@ def run_sweep(out, spec, setup, controllers, summarize, chunk=None, ray_address=
                 for i, r in zip(ids, rows)]
         write_rows(chunk_path(out, c, k), rows)
         stats["computed"] += 1
+        stats["designs_computed"] += len(rows)
 
     if ray is None and todo:
         local.batched(controllers[0], chunk)          # compile outside the timed part
