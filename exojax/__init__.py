@@ -10,3 +10,10 @@ jax.config.update("jax_compilation_cache_dir", _cache)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 __version__ = "0.1.0"
+
+
+def optimize(*args, **kwargs):
+    """Design optimization, as ``exojax optimize`` (see ``exojax.cli.optimize.optimize``); imported
+    on first use so ``import exojax`` stays light."""
+    from exojax.cli.optimize import optimize as _optimize
+    return _optimize(*args, **kwargs)
