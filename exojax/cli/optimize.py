@@ -116,11 +116,13 @@ def write_outputs(out, study, res, compare=True):
         write_history(tmp / "history.csv", res.columns, res.history)
         h = {c: res.history[:, i] for i, c in enumerate(res.columns)}
         m = list(res.settings.muscles)
-        panels = {"loss (objective + penalty)": {"loss": h["loss"], "objective": h["objective"]},
+        panels = {"objective": {"objective": h["objective"]},
+                  "penalty (device limits, muscle rise)": {"penalty": h["penalty"]},
+                  "gradient norm (clipped at %g)" % res.settings.clip: {"|g|": h["grad_norm"]},
                   "true peak activation": {k: h[f"peak_{k}"] for k in m},
-                  "strap force peak (N)": {k: h[k] for k in res.columns if k.startswith("strap_")},
-                  "gradient norm (clipped at %g)" % res.settings.clip: {"|g|": h["grad_norm"]}}
-        plot_panels(tmp / "convergence.png", h["step"], panels, "Design optimization", "", ncols=2, xlabel="step")
+                  "peak strap force (N)": {k[6:-2]: h[k] for k in res.columns
+                                           if k.startswith("strap_") and k.endswith("_N")}}
+        plot_panels(tmp / "convergence.png", h["step"], panels, "Design optimization", "", ncols=3, xlabel="step")
         if compare:
             _compare(tmp, study, res)
 
@@ -164,7 +166,7 @@ def _compare(tmp, study, res):
         aa, ab = (float(np.abs(np.asarray(r.actuator)).max()) for r in (ra, rb))
         lines.append(f"| {c} | " + " | ".join(f"{x:.0f} -> {y:.0f}" for x, y in zip(sa, sb))
                      + f" | {aa:.0f} -> {ab:.0f} |")
-    lines += ["", "Figures: compare_activations.png, compare_torques.png (dashed: start design).", ""]
+    lines += ["", "Figures: compare_activations.png, compare_torques.png.", ""]
     (tmp / "compare.md").write_text("\n".join(lines))
     x = cycle_percent(sub.cycle_time)
     acts = {k: {} for k in PAPER_MUSCLES}

@@ -79,7 +79,8 @@ class Checkpoints:
 
     def _manager(self):
         import orbax.checkpoint as ocp
-        opts = ocp.CheckpointManagerOptions(max_to_keep=2, enable_async_checkpointing=False)
+        opts = ocp.CheckpointManagerOptions(max_to_keep=2, enable_async_checkpointing=False,
+                                            cleanup_tmp_directories=True)
         return ocp.CheckpointManager(self.dir, options=opts)
 
     def restore(self, settings, space, opt_init):
