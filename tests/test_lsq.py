@@ -2,6 +2,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from scipy.optimize import lsq_linear
 
 from exojax.lsq import box_lsq
@@ -32,7 +33,7 @@ def test_gradient_matches_central_differences():
     rng = np.random.default_rng(1)
     A, b = _problem(rng, 6)
     b = b * 2.0
-    f = lambda b, lim: jnp.sum(box_lsq(jnp.asarray(A), b, -lim, lim, ridge=0.0) ** 2)  # noqa: E731
+    f = lambda b, lim: jnp.sum(box_lsq(jnp.asarray(A), b, -lim, lim, ridge=0.0) ** 2)
     x = np.asarray(solve(A, b, 4000.0))
     assert np.any(np.abs(x) > 3999.999) and np.any(np.abs(x) < 3990)   # mixed active set
     g_b, g_lim = jax.grad(f, argnums=(0, 1))(jnp.asarray(b), 4000.0)
@@ -58,3 +59,74 @@ def test_spd_solve_matches_lapack():
     ref = np.linalg.solve(Ks, rs[..., None])[..., 0]
     for k, c in enumerate(conds):   # backward-stable: error ~ eps * cond
         assert np.linalg.norm(x[k] - ref[k]) <= 1e-13 * c * np.linalg.norm(ref[k]), (k, c)
+
+
+class _Static:
+    hip_knee_rows = tuple(range(8))
+
+
+def _controller_problem(rng):
+    """A random MIC/MAC problem with the controllers' shapes and magnitudes: actuator arms M_A
+    (6, 6), strap-to-exo arms M_SE (6, 12), strap-to-human arms M_SH (8, 12) (m), strap forces
+    (4, 3) and human hip/knee torques (8,)."""
+    M_A = rng.normal(size=(6, 6)) * 0.08
+    M_SE = rng.normal(size=(6, 12)) * 0.3
+    M_SH = rng.normal(size=(8, 12)) * 0.3
+    return M_A, M_SE, M_SH, rng.normal(size=(4, 3)) * 300.0, rng.normal(size=8) * 150.0
+
+
+def _scipy_mic(M_A, M_SE, f, lim):
+    return lsq_linear(M_A, M_SE @ f.reshape(-1), bounds=(-lim, lim), method="bvls", tol=1e-14).x
+
+
+def _scipy_mac(design, M_A, M_SE, M_SH, tau, lim):
+    """Eq. 7 with the least-K^-1-norm strap forces (controllers.py): y = K^-1/2 F minimises |y|
+    subject to M K^1/2 y = tau on the MAC rows (numpy's minimum-norm lstsq), then BVLS."""
+    from exojax.exo.controllers import MAC_ROWS, strap_stiffness
+    rows = [4 * s + i for s in range(2) for i in MAC_ROWS]
+    sk = np.sqrt(np.asarray(strap_stiffness(design)))
+    y = np.linalg.lstsq(M_SH[rows] * sk, tau[rows], rcond=None)[0]
+    FS = sk * y
+    return FS, lsq_linear(M_A, -M_SE @ FS, bounds=(-lim, lim), method="bvls", tol=1e-14).x
+
+
+def test_mac_strap_forces_are_the_least_compliance_norm_solution():
+    """F'_S against numpy's minimum-norm solve in y = K^-1/2 F on 40 random problems (to 1e-5:
+    MAC_RIDGE, 1e-9 of trace(M K M^T), times that matrix's condition, ~1e3 with K's 100:1 axes)."""
+    from exojax.exo.controllers import mac_strap_forces
+    from exojax.exo.design import default_design
+    design = default_design()
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        _, _, M_SH, _, tau = _controller_problem(rng)
+        FS_ref, _ = _scipy_mac(design, np.eye(6), np.zeros((6, 12)), M_SH, tau, 4000.0)
+        FS = np.asarray(mac_strap_forces(design, jnp.asarray(tau), jnp.asarray(M_SH)))
+        np.testing.assert_allclose(FS, FS_ref, rtol=0, atol=1e-5 * np.abs(FS_ref).max())
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known gap: box_lsq's projected Newton step (clipped) need not descend; on ~1.5 % of random "
+    "6x6 problems with two saturated actuators the iteration stalls off the optimum and the final "
+    "reduced solve leaves the bounds (problem 21 here: 6536 N against +-4000 N; BVLS: 4000 N)"))
+def test_mic_and_mac_solves_match_scipy():
+    """controllers.actuator_forces against scipy's BVLS on 40 random problems, many saturated:
+    forces within 1 mN and +-4000 N, cost within 1e-10 |b|^2 (the controllers' 1e-9 ridge)."""
+    from exojax.exo.controllers import actuator_forces
+    from exojax.exo.design import default_design
+    design = default_design()
+    rng = np.random.default_rng(7)
+    mic = jax.jit(lambda M_A, M_SE, f: actuator_forces("mic", design, _Static, M_A, M_SE, f, None, None))
+    mac = jax.jit(lambda M_A, M_SE, M_SH, tau: actuator_forces(
+        "mac", design, _Static, M_A, M_SE, None, lambda: tau, lambda: M_SH))
+    saturated = 0
+    for _ in range(40):
+        M_A, M_SE, M_SH, f, tau = _controller_problem(rng)
+        FS_ref, mac_ref = _scipy_mac(design, M_A, M_SE, M_SH, tau, 4000.0)
+        for x, ref, b in ((mic(M_A, M_SE, f), _scipy_mic(M_A, M_SE, f, 4000.0), M_SE @ f.reshape(-1)),
+                          (mac(M_A, M_SE, M_SH, tau), mac_ref, -M_SE @ FS_ref)):
+            x = np.asarray(x)
+            assert np.all(np.abs(x) <= 4000 + 1e-9), x
+            assert np.sum((M_A @ x - b) ** 2) <= np.sum((M_A @ ref - b) ** 2) + 1e-10 * (b @ b)
+            np.testing.assert_allclose(x, ref, rtol=0, atol=1e-3)
+            saturated += np.any(np.abs(ref) > 3999.999)
+    assert saturated > 5
