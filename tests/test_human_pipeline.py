@@ -65,12 +65,11 @@ def test_predicted_grf_matches_force_plates(subject):
     grf, _ = human_loads(subject)
     meas = np.stack([subject.measured.force[s] for s in ("r", "l")], axis=1)
     v = grf_validation(grf.force, meas, subject.body_weight)
-    assert v["vertical"]["r"] >= 0.99
-    assert v["vertical"]["rmse_bw"] <= 0.10
-    assert abs(v["vertical"]["peak_error_pct"]) <= 5.0
-    assert v["fore_aft"]["r"] >= 0.95
-    assert v["fore_aft"]["rmse_bw"] <= 0.10
-    assert v["lateral"]["rmse_bw"] <= 0.08
+    # README: r 0.9998 / 0.998 / 0.76, RMSE 0.026 / 0.019 / 0.020 BW, vertical peak -2.8 %
+    for axis, r, rmse in (("vertical", 0.9998, 0.026), ("fore_aft", 0.998, 0.019), ("lateral", 0.76, 0.020)):
+        assert v[axis]["r"] >= _r_floor(r), (axis, v[axis])
+        assert v[axis]["rmse_bw"] <= 1.1 * rmse, (axis, v[axis])
+    assert -3.3 <= v["vertical"]["peak_error_pct"] <= -2.3
 
 
 def test_flight_residual_is_reported(subject):
@@ -84,16 +83,28 @@ def test_flight_residual_is_reported(subject):
     assert np.abs(res[flight, :3]).max() < 0.1 * subject.body_weight
 
 
-def test_inverse_dynamics_with_measured_grf(subject, reference_id):
-    for name, (r, ratio) in _compare(subject, reference_id, True).items():
-        assert r >= 0.9, (name, r)
-        assert 0.8 <= ratio <= 1.2, (name, ratio)
+# README claims (stance phase, both legs): r per coordinate, and the range of peak ratios
+# ours / AddBiomechanics'. Tests allow r >= claim - min(0.005, (1 - claim) / 2) and ratios 0.02
+# outside the claimed range.
+CLAIMED_R = {True: {"hip_flexion": 0.978, "hip_adduction": 0.988, "knee_angle": 0.997,
+                    "ankle_angle": 0.999, "hip_rotation": 0.977},
+             False: {"hip_flexion": 0.84, "hip_adduction": 0.90, "knee_angle": 0.98, "ankle_angle": 0.98}}
+CLAIMED_RATIO = {True: (0.92, 1.12), False: (0.95, 1.18)}
 
 
-def test_inverse_dynamics_with_predicted_grf(subject, reference_id):
-    for name, (r, ratio) in _compare(subject, reference_id, False).items():
-        assert r >= (0.9 if name.startswith("knee") else 0.8), (name, r)
-        assert 0.75 <= ratio <= 1.25, (name, ratio)
+def _r_floor(claim):
+    return claim - min(0.005, (1 - claim) / 2)
+
+
+@pytest.mark.parametrize("use_measured", [True, False], ids=["measured_grf", "predicted_grf"])
+def test_inverse_dynamics_against_addbiomechanics(subject, reference_id, use_measured):
+    claims = CLAIMED_R[use_measured]
+    lo, hi = CLAIMED_RATIO[use_measured]
+    for name, (r, ratio) in _compare(subject, reference_id, use_measured, tuple(claims)).items():
+        coord = name[:-2]
+        assert r >= _r_floor(claims[coord]), (name, r, claims[coord])
+        if coord != "hip_rotation":
+            assert lo - 0.02 <= ratio <= hi + 0.02, (name, ratio)
 
 
 def test_free_moment_limit_improves_hip_rotation(subject, reference_id, monkeypatch):
@@ -106,7 +117,8 @@ def test_free_moment_limit_improves_hip_rotation(subject, reference_id, monkeypa
     limited = rot()
     monkeypatch.setattr(grf_module, "FREE_MOMENT_RADIUS", 1e6)
     unlimited = rot()
-    assert min(limited) >= 0.3, limited
+    for r, claim in zip(limited, (0.34, 0.49)):      # README: r 0.34 / 0.49 (right / left)
+        assert r >= _r_floor(claim), (limited, claim)
     assert all(a > b + 0.1 for a, b in zip(limited, unlimited)), (limited, unlimited)
 
 
@@ -159,10 +171,11 @@ def test_static_optimization_residuals(subject, recruitment, loads):
     and the solver must get within 2 % of frames of that bound."""
     _, tau, peak = loads
     ok = lambda so: np.mean(np.all(np.abs(np.asarray(so.residual)) < 0.02 * peak, axis=1))  # noqa: E731
-    assert ok(recruitment[False]) >= 0.95
+    # README: 100 % of frames with F0*FL, at most 79 % reachable with FV, static optimization 79 %
+    assert ok(recruitment[False]) >= 0.99
     bound = np.mean([r.status == 0 for r in _torque_lps(subject, tau, subject.track.fmax, 0.02 * peak)])
-    assert bound < 0.95          # the criterion is out of reach of any recruitment with FV
-    assert ok(recruitment[True]) >= bound - 0.02, (ok(recruitment[True]), bound)
+    assert bound <= 0.81, bound          # the criterion is out of reach of any recruitment with FV
+    assert ok(recruitment[True]) >= max(bound - 0.02, 0.77), (ok(recruitment[True]), bound)
 
 
 def test_knee_jrf_not_below_the_least_possible(subject, recruitment, loads):
@@ -184,4 +197,7 @@ def test_knee_jrf_not_below_the_least_possible(subject, recruitment, loads):
                              np.asarray(grf.force)[ok, k]), tr.xmat[t_ok, tibia])
     floor = -float(np.min(least))
     ours = -float(np.min(knee_jrf(subject, {"recruitment": recruitment[True], "grf": grf, "exo": None}, "l")))
-    assert 8.0 * subject.body_weight < floor <= ours * 1.001, (floor, ours)
+    # README: the floor is 10.4 BW, static optimization's peak 17-18 BW
+    bw = subject.body_weight
+    assert 10.0 * bw <= floor <= ours * 1.001, (floor / bw, ours / bw)
+    assert 16.5 * bw <= ours <= 19.0 * bw, ours / bw
