@@ -47,17 +47,27 @@ def _apply(m, d, body, force, point, out):
 
 
 def test_step_matches_coupled_mujoco_model(setup, step_fn):
-    from exojax.exo.model import coupled_mjmodel
+    """At states of a MIC simulation: strap forces from Eq. 1 on the coupled model's own points
+    and velocities (MuJoCo C Jacobians), the MIC actuator forces against scipy's BVLS on that
+    model's arms, and exo accelerations and human torques against its dynamics."""
+    from scipy.optimize import lsq_linear
+
     from exojax.exo.hybrid import STRAP_EXO_BODY, STRAPS, simulate, strap_sites
+    from exojax.exo.model import coupled_mjmodel
     from exojax.human.track import ID_DISABLE
     subject, study, inputs, design = setup
     human, track = subject.human, subject.track
-    traj = jax.jit(lambda d, x: simulate(d, study.static, x, "passive", 0.001))(design, inputs)
+    traj = jax.jit(lambda d, x: simulate(d, study.static, x, "mic", 0.001))(design, inputs)
     sites = strap_sites(design, study.static)
     m = coupled_mjmodel(human, design)
     d = mujoco.MjData(m)
     nh, nb = human.nv, human.model.nbody
     rng = np.random.default_rng(3)
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+
+    def point_jac(body, p):
+        mujoco.mj_jac(m, d, jp, jr, p, body)
+        return jp.copy(), jr.copy()
     for k in SAMPLES:
         x = jax.tree_util.tree_map(lambda a: a[k], inputs)
         state = (traj.q[k], traj.qvel[k])
@@ -78,14 +88,31 @@ def test_step_matches_coupled_mujoco_model(setup, step_fn):
             foot = human.body(f"calcn_{'rl'[s]}")
             F, Mo = np.asarray(out.grf_force[s]), np.asarray(out.grf_moment[s])
             mujoco.mj_applyFT(m, d, F, Mo - np.cross(d.xpos[foot], F), d.xpos[foot], foot, ext)
+        f_all, M_SE = [], []
         for j, name in enumerate(STRAPS):
-            eb = nb - 1 + STRAP_EXO_BODY[name]
+            eb, hb = nb - 1 + STRAP_EXO_BODY[name], human.body(name)
+            R = d.xmat[hb].reshape(3, 3)
             p_e = d.xpos[eb] + d.xmat[eb].reshape(3, 3) @ np.asarray(exo_sites[j])
-            F_h = np.asarray(out.strap_on_human[j])
-            hb = human.body(name)
-            p_h = track.xpos[k, hb] + track.xmat[k, hb] @ np.asarray(sites[j])
-            _apply(m, d, hb, F_h, p_h, ext)
-            _apply(m, d, eb, -F_h, p_e, ext)
+            p_h = d.xpos[hb] + R @ np.asarray(sites[j])
+            Je, _ = point_jac(eb, p_e)
+            Jh, Jr = point_jac(hb, p_h)
+            dp, dv = p_h - p_e, (Jh - Je) @ d.qvel
+            st = design["strap"][name.split("_")[0]]
+            f = st["k"] * (R.T @ dp) + st["c"] * (R.T @ (dv - np.cross(Jr @ d.qvel, dp)))   # Eq. 1
+            np.testing.assert_allclose(np.asarray(out.strap[j]), f, rtol=1e-7, atol=1e-7 * np.abs(f).max())
+            f_all.append(f)
+            M_SE.append(Je[:, nh:].T @ R)
+            _apply(m, d, hb, -R @ f, p_h, ext)
+            _apply(m, d, eb, R @ f, p_e, ext)
+        M_A = []
+        for i, pa, j, pb in acts:
+            bi, bj = nb - 1 + i, nb - 1 + j
+            A = d.xpos[bi] + d.xmat[bi].reshape(3, 3) @ np.asarray(pa)
+            B = d.xpos[bj] + d.xmat[bj].reshape(3, 3) @ np.asarray(pb)
+            M_A.append((point_jac(bi, A)[0] - point_jac(bj, B)[0])[:, nh:].T @ ((B - A) / np.linalg.norm(B - A)))
+        mic = lsq_linear(np.stack(M_A, 1), np.concatenate(M_SE, 1) @ np.concatenate(f_all), bounds=(-4000, 4000),
+                         method="bvls", tol=1e-14).x
+        np.testing.assert_allclose(np.asarray(traj.actuator[k]), mic, rtol=0, atol=1e-3 + 1e-6 * np.abs(mic).max())
         for a, (i, pa, j, pb) in enumerate(acts):
             bi, bj = nb - 1 + i, nb - 1 + j
             A = d.xpos[bi] + d.xmat[bi].reshape(3, 3) @ np.asarray(pa)
