@@ -114,7 +114,10 @@ def check_design(design, source="design"):
 def check_fit(design, fit, source="design"):
     """Raise InputError if the design cannot be built on this human (``exojax.exo.model.HumanFit``):
     the exo femur link (hip to knee axis, along the thigh) must stay at least MIN_LINK long."""
-    dl = float(np.asarray(design["geometry"]["femur_length"]))
+    dl = design["geometry"]["femur_length"]
+    if not isinstance(dl, (np.ndarray, float, int)):
+        return      # a traced value (inside jit / vmap / grad): checked where it is concrete
+    dl = float(dl)
     for s in fit.hip:
         human = float(np.linalg.norm(np.asarray(fit.knee[s]) - np.asarray(fit.hip[s])))
         if human + dl < MIN_LINK:

@@ -6,6 +6,7 @@ its time and the quantity, instead of letting NaN reach the reports.
 """
 from __future__ import annotations
 
+import jax
 import numpy as np
 
 from exojax.errors import InputError
@@ -30,6 +31,8 @@ def check_simulation(case, time, fields, source=None, lag=None):
     """Raise if any (T, ...) array in ``fields`` (name -> array) is non-finite, or the exo lag
     (T, 6) exceeds MAX_EXO_LAG. ``source``: the input held responsible (an InputError naming
     it), or None (the paper's inputs: a SimulationError, reported as an internal error)."""
+    if any(isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves((fields, lag))):
+        return      # inside jit / vmap / grad: nothing concrete to check
     hits = [h for h in (_first_bad(n, a) for n, a in fields.items()) if h is not None]
     if lag is not None:
         h = _first_bad("exo joint lag behind the human (rad)", lag, MAX_EXO_LAG)
