@@ -52,7 +52,7 @@ def test_bad_design_cli_writes_nothing(tmp_path, capsys):
     from exojax.cli import main
     p = _write(tmp_path, {"mass": {"tibia": -1}})
     out = tmp_path / "out"
-    assert main(["run", "--case", "passive", "--design", str(p), "--out", str(out)]) != 0
+    assert main(["run", "--case", "passive", "--design", str(p), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "exojax: error:" in err and str(p) in err
     assert not out.exists()
