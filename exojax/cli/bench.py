@@ -14,6 +14,9 @@ def add_arguments(p):
     p.add_argument("--batches", default="1,16,64,256", help="batch sizes without recruitment")
     p.add_argument("--so-batches", default="1,16,64,256", help="batch sizes with recruitment")
     p.add_argument("--out", type=Path, help="results file (default benchmarks/RESULTS.md)")
+    p.add_argument("--opensim-python", type=Path, help="an interpreter with opensim 4.6, for the OpenSim "
+                                                       "comparison (opensim is not an exojax dependency)")
+    p.add_argument("--sections", help="comma-separated subset of the sections (default all)")
 
 
 def _sizes(text, where):
@@ -36,6 +39,12 @@ def main(args):
            "--so-batches", _sizes(args.so_batches, "--so-batches")]
     if args.out is not None:
         cmd += ["--out", str(args.out.resolve())]
-    rc = subprocess.run(cmd, cwd=SUITE.parent).returncode
+    if args.opensim_python is not None:
+        if not args.opensim_python.is_file():
+            raise InputError(args.opensim_python, "interpreter not found")
+        cmd += ["--opensim-python", str(args.opensim_python)]
+    if args.sections is not None:
+        cmd += ["--sections", args.sections]
+    rc = subprocess.run(cmd, cwd=SUITE.parent, check=False).returncode
     if rc:
         raise RuntimeError(f"benchmarks/run_all.py exited with status {rc}")

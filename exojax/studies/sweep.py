@@ -116,7 +116,7 @@ class Engine:
         out = jax.device_get(self.batched(controller, chunk)(design_batch(self.base, names, vals)))
         rows = []
         for i in range(n):
-            r = jax.tree_util.tree_map(lambda a: a[i], out)
+            r = jax.tree_util.tree_map(lambda a, i=i: a[i], out)
             row = flatten(summarize(self.subject, r))
             row.update(limit_columns(r["strap_peak"], r["strap_excess"], r["actuator_excess"]))
             rows.append(row)
