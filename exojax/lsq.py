@@ -1,11 +1,14 @@
 """Small bound-constrained least squares, differentiable (controllers' actuator forces).
 
-min_x ||A x - b||^2 + ridge ||x||^2,  lo <= x <= hi. Forward: projected Newton from the clipped
-unconstrained solution (active set from bounds and gradient signs, exact Newton step on the free
-set, projection, best of a few step lengths) until it stops moving (at most ``iters``), under
-stop_gradient. Derivative: one more solve of the reduced normal
-equations on the final active set, built from the differentiable inputs (implicit function
-theorem; exact wherever the active set is locally constant).
+min_x ||A x - b||^2 + ridge ||x||^2,  lo <= x <= hi. Forward (under stop_gradient): a primal
+active-set method (as BVLS, Stark & Parker 1995) from the clipped unconstrained solution. Each
+iteration solves the normal equations on the free set with the bound set held; if that point is
+feasible, the bound variable whose multiplier has the wrong sign is freed (optimal when none has),
+otherwise the iterate steps to the first bound it meets and fixes it. The cost never rises and an
+active set never repeats, so it ends in finitely many iterations at the exact optimum (at most
+``iters``). Derivative: one more solve of the reduced normal equations on the final active set,
+built from the differentiable inputs (implicit function theorem; exact wherever the active set is
+locally constant).
 """
 from __future__ import annotations
 
@@ -13,9 +16,6 @@ import jax
 import jax.numpy as jnp
 
 from exojax.linalg import spd_solve
-
-_STEPS = jnp.array([1.0, 0.5, 0.1])
-
 
 def _reduced_solve(H, r, x, free):
     """Minimiser over the free variables with the others held at x."""
@@ -25,7 +25,7 @@ def _reduced_solve(H, r, x, free):
     return spd_solve(Hm, rhs)
 
 
-def box_lsq(A, b, lo, hi, ridge=1e-9, iters=12):
+def box_lsq(A, b, lo, hi, ridge=1e-9, iters=30):
     n = A.shape[-1]
     AtA = A.T @ A
     H = AtA + ridge * jnp.trace(AtA) / n * jnp.eye(n)
@@ -33,28 +33,33 @@ def box_lsq(A, b, lo, hi, ridge=1e-9, iters=12):
     lo = jnp.broadcast_to(lo, (n,))
     hi = jnp.broadcast_to(hi, (n,))
     Hs, rs, los, his = (jax.lax.stop_gradient(v) for v in (H, r, lo, hi))
-    cost = lambda x: 0.5 * x @ Hs @ x - rs @ x  # noqa: E731
+    tol = 1e-12 * (his - los)
 
-    def body(x, _):
-        g = Hs @ x - rs
-        tol = 1e-9 * (his - los)
-        fixed = ((x <= los + tol) & (g > 0)) | ((x >= his - tol) & (g < 0))
-        xn = _reduced_solve(Hs, rs, x, ~fixed)
-        cands = jnp.clip(x[None] + _STEPS[:, None] * (xn - x)[None], los, his)
-        best = cands[jnp.argmin(jax.vmap(cost)(cands))]
-        return jnp.where(cost(best) <= cost(x), best, x), None
+    def iterate(c):
+        x, side, _, i = c            # side: -1 held at lo, +1 held at hi, 0 free
+        xf = _reduced_solve(Hs, rs, x, side == 0)
+        d = xf - x
+        # longest step in [0, 1] along d that stays feasible, and the variables it blocks
+        t = jnp.where(d > tol, (his - x) / jnp.where(d > tol, d, 1.0),
+                      jnp.where(d < -tol, (los - x) / jnp.where(d < -tol, d, -1.0), jnp.inf))
+        t = jnp.where(side == 0, t, jnp.inf)
+        alpha = jnp.minimum(1.0, jnp.min(t))
+        feasible = alpha >= 1.0
+        x_new = jnp.clip(x + alpha * d, los, his)
+        blocked = (side == 0) & (t <= alpha) & ~feasible
+        side_step = jnp.where(blocked, jnp.where(d > 0, 1, -1), side)
+        # at the free-set optimum: free the bound variable with the most wrong-signed multiplier
+        g = Hs @ xf - rs
+        wrong = jnp.where(side == -1, -g, jnp.where(side == 1, g, -jnp.inf))
+        k = jnp.argmax(wrong)
+        done = feasible & (wrong[k] <= 1e-12 * (1.0 + jnp.max(jnp.abs(rs))))
+        side_opt = jnp.where(done, side, side.at[k].set(0))
+        return (jnp.where(feasible, xf, x_new), jnp.where(feasible, side_opt, side_step), done, i + 1)
 
-    def cond(c):
-        x, x_old, i = c
-        return (i < iters) & jnp.any(jnp.abs(x - x_old) > 1e-12 * (his - los))
-
-    def loop(c):
-        x, _, i = c
-        return body(x, None)[0], x, i + 1
-
-    x = jnp.clip(spd_solve(Hs, rs), los, his)
-    x, _, _ = jax.lax.while_loop(cond, loop, (body(x, None)[0], x, 1))
-    at_lo = x <= lo + 1e-9 * (hi - lo)
-    at_hi = x >= hi - 1e-9 * (hi - lo)
-    xb = jnp.where(at_lo, lo, jnp.where(at_hi, hi, x))
-    return _reduced_solve(H, r, xb, ~(at_lo | at_hi))
+    x0 = jnp.clip(spd_solve(Hs, rs), los, his)
+    side0 = jnp.where(x0 <= los, -1, jnp.where(x0 >= his, 1, 0))
+    x, side, _, _ = jax.lax.while_loop(lambda c: ~c[2] & (c[3] < iters), iterate,
+                                       (x0, side0, jnp.array(False), 0))
+    x = jnp.clip(x, los, his)
+    xb = jnp.where(side == -1, lo, jnp.where(side == 1, hi, x))
+    return _reduced_solve(H, r, xb, side == 0)

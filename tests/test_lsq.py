@@ -75,8 +75,16 @@ def _controller_problem(rng):
     return M_A, M_SE, M_SH, rng.normal(size=(4, 3)) * 300.0, rng.normal(size=8) * 150.0
 
 
+def _bvls(A, b, lim, ridge=1e-9):
+    """scipy's BVLS on the controllers' problem, their ridge (ridge tr(A^T A)/n |x|^2) included."""
+    n = A.shape[1]
+    R = np.sqrt(ridge * np.trace(A.T @ A) / n) * np.eye(n)
+    return lsq_linear(np.vstack([A, R]), np.concatenate([b, np.zeros(n)]), bounds=(-lim, lim),
+                      method="bvls", tol=1e-14).x
+
+
 def _scipy_mic(M_A, M_SE, f, lim):
-    return lsq_linear(M_A, M_SE @ f.reshape(-1), bounds=(-lim, lim), method="bvls", tol=1e-14).x
+    return _bvls(M_A, M_SE @ f.reshape(-1), lim)
 
 
 def _scipy_mac(design, M_A, M_SE, M_SH, tau, lim):
@@ -87,7 +95,7 @@ def _scipy_mac(design, M_A, M_SE, M_SH, tau, lim):
     sk = np.sqrt(np.asarray(strap_stiffness(design)))
     y = np.linalg.lstsq(M_SH[rows] * sk, tau[rows], rcond=None)[0]
     FS = sk * y
-    return FS, lsq_linear(M_A, -M_SE @ FS, bounds=(-lim, lim), method="bvls", tol=1e-14).x
+    return FS, _bvls(M_A, -M_SE @ FS, lim)
 
 
 def test_mac_strap_forces_are_the_least_compliance_norm_solution():
@@ -104,14 +112,11 @@ def test_mac_strap_forces_are_the_least_compliance_norm_solution():
         np.testing.assert_allclose(FS, FS_ref, rtol=0, atol=1e-5 * np.abs(FS_ref).max())
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known gap: box_lsq's projected Newton step (clipped) need not descend; on ~1.5 % of random "
-    "6x6 problems with two saturated actuators the iteration stalls off the optimum and the final "
-    "reduced solve leaves the bounds (problem 21 here: 6536 N against +-4000 N; BVLS: 4000 N)"))
 def test_mic_and_mac_solves_match_scipy():
     """controllers.actuator_forces against scipy's BVLS on 40 random problems, many saturated:
-    forces within 1 mN and +-4000 N, cost within 1e-10 |b|^2 (the controllers' 1e-9 ridge)."""
-    from exojax.exo.controllers import actuator_forces
+    forces within 1 mN and +-4000 N, cost within 1e-10 |b|^2 (the controllers' 1e-9 ridge). MAC's
+    box solve is checked on its own strap forces F'_S (their least-norm solve is tested above)."""
+    from exojax.exo.controllers import actuator_forces, mac_strap_forces
     from exojax.exo.design import default_design
     design = default_design()
     rng = np.random.default_rng(7)
@@ -121,9 +126,10 @@ def test_mic_and_mac_solves_match_scipy():
     saturated = 0
     for _ in range(40):
         M_A, M_SE, M_SH, f, tau = _controller_problem(rng)
-        FS_ref, mac_ref = _scipy_mac(design, M_A, M_SE, M_SH, tau, 4000.0)
+        FS = np.asarray(mac_strap_forces(design, jnp.asarray(tau), jnp.asarray(M_SH)))
+        b_mac = -M_SE @ FS
         for x, ref, b in ((mic(M_A, M_SE, f), _scipy_mic(M_A, M_SE, f, 4000.0), M_SE @ f.reshape(-1)),
-                          (mac(M_A, M_SE, M_SH, tau), mac_ref, -M_SE @ FS_ref)):
+                          (mac(M_A, M_SE, M_SH, tau), _bvls(M_A, b_mac, 4000.0), b_mac)):
             x = np.asarray(x)
             assert np.all(np.abs(x) <= 4000 + 1e-9), x
             assert np.sum((M_A @ x - b) ** 2) <= np.sum((M_A @ ref - b) ** 2) + 1e-10 * (b @ b)
