@@ -139,3 +139,50 @@ def test_ray_two_workers_equals_local(local, tmp_path):
             np.testing.assert_allclose(t[key], ref, rtol=1e-9, atol=0, err_msg=key)
         else:
             assert list(t[key]) == list(ref), key
+
+
+def test_resume_with_another_chunk_size_is_refused(local, capsys):
+    out, _ = local
+    argv = [a if a != "2" else "3" for a in SWEEP]     # --chunk 2 -> --chunk 3
+    rc, err = run_error(capsys, argv + ["--out", str(out)])
+    assert rc == 2 and len(err) == 1 and "started with --chunk 2" in err[0], err
+
+
+def test_latin_hypercube_and_random_samples():
+    """LHS puts exactly one sample in each of N equal strata of every range (log strata for log
+    ranges); random samples stay in range; both are reproducible from the seed."""
+    from exojax.studies.sweep_spec import make_spec
+    ranges = "strap.femur.k.0=2e4:1e6:log,geometry.femur_length=-0.03:0.03"
+    lhs = make_spec(ranges=ranges, samples=50, sampling="lhs", seed=3).values()
+    u = np.stack([(np.log(lhs[:, 0]) - np.log(2e4)) / (np.log(1e6) - np.log(2e4)), (lhs[:, 1] + 0.03) / 0.06], 1)
+    for j in range(2):
+        assert sorted(np.floor(u[:, j] * 50).astype(int)) == list(range(50))
+    np.testing.assert_array_equal(lhs, make_spec(ranges=ranges, samples=50, sampling="lhs", seed=3).values())
+    assert not np.array_equal(lhs, make_spec(ranges=ranges, samples=50, sampling="lhs", seed=4).values())
+    rnd = make_spec(ranges=ranges, samples=200, sampling="random", seed=1).values()
+    assert rnd.shape == (200, 2) and rnd[:, 0].min() >= 2e4 and rnd[:, 0].max() <= 1e6
+    assert abs(rnd[:, 1]).max() <= 0.03
+
+
+def test_pareto_front_against_brute_force():
+    from exojax.report.sweep_plots import pareto_front
+    rng = np.random.default_rng(5)
+    x, y = rng.random(300), rng.random(300)
+    dominated = [(np.any((x <= x[i]) & (y <= y[i]) & ((x < x[i]) | (y < y[i])))) for i in range(300)]
+    assert set(pareto_front(x, y)) == {i for i in range(300) if not dominated[i]}
+
+
+def test_sweep_figures(local, tmp_path):
+    from exojax.report.sweep_plots import sweep_figures
+    from exojax.studies.sweep_spec import make_spec
+    _, t = local
+    paths = sweep_figures(tmp_path, t, make_spec(grid=GRID))
+    names = {p.name for p in paths}
+    assert {"metrics_vs_strap.femur.k.0.png", "metrics_vs_geometry.femur_length.png",
+            "heatmap_mac_peak_activation_max.png", "tradeoff_activation_vs_strap.png"} <= names
+    assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def test_bench_bad_batches_one_line(capsys):
+    rc, err = run_error(capsys, ["bench", "--batches", "16,0"])
+    assert rc == 2 and err == ["exojax: error: --batches: batch sizes must be positive, got '16,0'"]
