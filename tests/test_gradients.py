@@ -17,7 +17,7 @@ WORST = {}
 def problem():
     from exojax.exo.design import default_design
     from exojax.human.subject import prepare
-    from exojax.studies.constraints import Limits
+    from exojax.studies.constraints import Limits, as_numbers
     from exojax.studies.design_space import DesignSpace
     from exojax.studies.objectives import design_objective
     from exojax.studies.study import Study
@@ -33,8 +33,9 @@ def problem():
         return f(space.to_design(z, base), ref, limits)
     vg = jax.jit(jax.value_and_grad(loss, has_aux=True))
     fj = jax.jit(lambda z, ref, limits: loss(z, ref, limits)[0])
-    off = Limits(None, None, None, None)
+    off = as_numbers(Limits(None, None, None, None))     # every limit off (inf)
     (_, aux), _ = vg(z0, jnp.full(6, jnp.inf), off)
+    aux = jax.tree_util.tree_map(np.asarray, aux)
     # active: every limit below the start design's peaks, every muscle above its reference
     on = Limits(0.8 * float(aux["peak_strap"][[0, 2]].max()), 0.8 * float(aux["peak_strap"][[1, 3]].max()),
                 0.8 * float(aux["peak_actuator"].max()), 0.01)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from exojax.errors import InputError
-from exojax.studies.constraints import Limits
+from exojax.studies.constraints import Limits, as_numbers
 from exojax.studies.design_space import DesignSpace
 from exojax.studies.objectives import OBJECTIVES, REPORTED, muscle_columns
 
@@ -191,15 +191,17 @@ def optimize(study, settings, space, start_design, out, resume=False, frames=Non
     f = design_objective(study, settings.controller, settings.objective, settings.muscles,
                          settings.limits, frames=frames, method=method)
     base = jax.tree_util.tree_map(jnp.asarray, start_design)
-    loss = lambda zz, r: f(space.to_design(zz, base), r)  # noqa: E731
+    # limits are jit arguments: other limits reuse the compiled gradient (and the compile cache)
+    loss = lambda zz, r, lim: f(space.to_design(zz, base), r, lim)  # noqa: E731
     vg = jax.jit(jax.value_and_grad(loss, has_aux=True))
     columns = history_columns(space, settings.muscles)
     if not resume:
         ckpt.start(settings, space)
     bar = _bar(settings.steps, k0, show_progress)
     no_ref = np.full(len(settings.muscles), np.inf)
+    limits = as_numbers(settings.limits)
     for k in range(k0, settings.steps if not stopped else k0):
-        (value, aux), g = vg(jnp.asarray(z), jnp.asarray(no_ref if ref is None else ref))
+        (value, aux), g = vg(jnp.asarray(z), jnp.asarray(no_ref if ref is None else ref), limits)
         value, gn = float(value), float(jnp.linalg.norm(g))
         aux = jax.tree_util.tree_map(np.asarray, aux)
         if ref is None:
