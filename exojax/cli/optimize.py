@@ -83,6 +83,9 @@ def optimize(settings=None, motion=None, grf=None, mass=None, model=None, cutoff
     from exojax.studies.study import Study
 
     settings = settings or Settings(**kw)
+    if not settings.motion:     # what defines the subject: a checkpoint must match it to resume
+        settings.motion = {"motion": str(motion), "grf": str(grf), "mass": mass, "model": str(model),
+                           "cutoff": cutoff, "dt": dt, "lead_in": lead_in}
     if not lead_in >= 0:
         raise InputError("--lead-in", f"lead-in must be >= 0 s, got {lead_in}")
     if mass is not None and not mass > 0:
