@@ -23,7 +23,7 @@ MUSCLES = ("bflh", "bfsh", "glmax", "recfem", "vaslat", "vasmed")
 
 
 def cli(*args):
-    r = subprocess.run([sys.executable, "-m", "exojax.cli", *args], cwd=ROOT)
+    r = subprocess.run([sys.executable, "-m", "exojax.cli", *args], cwd=ROOT, check=False)
     if r.returncode:
         sys.exit(r.returncode)
 

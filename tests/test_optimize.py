@@ -13,7 +13,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import SUBJECT19, needs_shared
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,11 +83,11 @@ def _bad(capsys, argv, where, out):
 @pytest.fixture
 def checkpoint(tmp_path):
     """A real checkpoint (start design, fresh optimizer) of the default settings in tmp/out."""
+    from exojax.cli import _parser
+    from exojax.cli.optimize import settings_from_args
     from exojax.exo.design import default_design
     from exojax.studies.design_space import DesignSpace
     from exojax.studies.optimize import Checkpoints, make_optimizer
-    from exojax.cli import _parser
-    from exojax.cli.optimize import settings_from_args
     s = settings_from_args(_parser().parse_args(["optimize"]))
     space = DesignSpace.load()
     s.families = space.families
@@ -143,7 +142,7 @@ LIMITS = {"femur": 600.0, "tibia": 500.0, "actuator": 4000.0}
 
 def _cli(args, timeout=1800):
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    return subprocess.run([sys.executable, "-m", "exojax.cli", *args], cwd=ROOT, env=env,
+    return subprocess.run([sys.executable, "-m", "exojax.cli", *args], cwd=ROOT, env=env, check=False,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -223,8 +222,9 @@ def test_acceptance_targets_on_the_default_cycle(default_mac):
 def test_sigkill_then_resume_ends_like_the_uninterrupted_run(default_run, tmp_path):
     """Killed after its first checkpoint and resumed, a 3-step run has the uninterrupted run's
     first 3 history rows (text-identical) and its parameters after 3 steps (<= 1e-12)."""
-    from exojax.studies.design_space import DesignSpace
     import orbax.checkpoint as ocp
+
+    from exojax.studies.design_space import DesignSpace
     out, k = tmp_path / "killed", 3
     p = subprocess.Popen([sys.executable, "-m", "exojax.cli", *_optimize(out, ["--no-compare"], steps=k)],
                          cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

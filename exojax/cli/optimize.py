@@ -121,7 +121,7 @@ def write_outputs(out, study, res, compare=True):
         m = list(res.settings.muscles)
         panels = {"objective": {"objective": h["objective"]},
                   "penalty (device limits, muscle rise)": {"penalty": h["penalty"]},
-                  "gradient norm (clipped at %g)" % res.settings.clip: {"|g|": h["grad_norm"]},
+                  f"gradient norm (clipped at {res.settings.clip:g})": {"|g|": h["grad_norm"]},
                   "true peak activation": {k: h[f"peak_{k}"] for k in m},
                   "peak strap force (N)": {k[6:-2]: h[k] for k in res.columns
                                            if k.startswith("strap_") and k.endswith("_N")}}
@@ -147,8 +147,8 @@ def _compare(tmp, study, res):
             runs[(c, label)] = study.run(c, d)
     summ = {k: case_summary(sub, r) for k, r in runs.items()}
     lines = ["# Start vs optimized design", "",
-             f"Controller optimized for: {res.settings.controller}; objective {res.settings.objective}; "
-             f"best step {res.best_step} ({res.stopped}).", "",
+             (f"Controller optimized for: {res.settings.controller}; objective {res.settings.objective}; "
+              f"best step {res.best_step} ({res.stopped})."), "",
              "Peak left hip and knee torques (Nm), start -> optimized:", "",
              "| case | " + " | ".join(TABLE3) + " |", "|---" * (len(TABLE3) + 1) + "|"]
     for c in CASES:

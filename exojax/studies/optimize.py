@@ -106,7 +106,7 @@ class Checkpoints:
             state = mgr.restore(step, args=ocp.args.StandardRestore())
         except InputError:
             raise
-        except Exception as e:  # orbax raises many kinds on a damaged directory
+        except Exception as e:  # noqa: BLE001 -- orbax raises many kinds on a damaged directory
             raise InputError(where, f"corrupt checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None
         z = np.asarray(state["z"], float)
         if z.shape != (space.size,) or int(state["step"]) != step:
@@ -192,7 +192,7 @@ def optimize(study, settings, space, start_design, out, resume=False, frames=Non
                          settings.limits, frames=frames, method=method)
     base = jax.tree_util.tree_map(jnp.asarray, start_design)
     # limits are jit arguments: other limits reuse the compiled gradient (and the compile cache)
-    loss = lambda zz, r, lim: f(space.to_design(zz, base), r, lim)  # noqa: E731
+    loss = lambda zz, r, lim: f(space.to_design(zz, base), r, lim)
     vg = jax.jit(jax.value_and_grad(loss, has_aux=True))
     columns = history_columns(space, settings.muscles)
     if not resume:
