@@ -21,6 +21,7 @@ COMMANDS = {
     "optimize": ("exojax.cli.optimize", "gradient-based exoskeleton design optimization -> design.json"),
     "sweep": ("exojax.cli.sweep", "sweep design parameters: every design's metrics in one table, resumable"),
     "bench": ("exojax.cli.bench", "run the benchmark suite -> benchmarks/RESULTS.md"),
+    "render": ("exojax.cli.render", "render the paper's Figures 1-4 and a video of the gait cycle (headless)"),
 }
 
 
