@@ -114,9 +114,15 @@ def test_free_moment_limit_improves_hip_rotation(subject, reference_id, monkeypa
     import exojax.human.grf as grf_module
     def rot():
         return [r for r, _ in _compare(subject, reference_id, False, ("hip_rotation",)).values()]
+    import exojax.human.loads as loads_module
     limited = rot()
     monkeypatch.setattr(grf_module, "FREE_MOMENT_RADIUS", 1e6)
-    unlimited = rot()
+    loads_module._loads.clear_cache()      # the constant is compiled into the jitted loads
+    try:
+        unlimited = rot()
+    finally:
+        monkeypatch.undo()
+        loads_module._loads.clear_cache()
     for r, claim in zip(limited, (0.34, 0.49)):      # README: r 0.34 / 0.49 (right / left)
         assert r >= _r_floor(claim), (limited, claim)
     assert all(a > b + 0.1 for a, b in zip(limited, unlimited)), (limited, unlimited)
