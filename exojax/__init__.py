@@ -7,7 +7,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 _cache = os.environ.get("EXOJAX_JAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "exojax", "jax"))
 jax.config.update("jax_compilation_cache_dir", _cache)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)   # cache every compile
 
 __version__ = "0.1.0"
 

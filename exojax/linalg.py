@@ -14,7 +14,11 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-_TINY = 1e-300
+
+
+def _tiny(x):
+    """Smallest positive normal number of x's dtype (a pivot floor that is not 0 in float32)."""
+    return jnp.finfo(jnp.result_type(x)).tiny
 
 
 def spd_solve(K, r):
@@ -22,7 +26,7 @@ def spd_solve(K, r):
     n = K.shape[-1]
     L = [[None] * n for _ in range(n)]
     for j in range(n):
-        d = jnp.sqrt(jnp.maximum(K[j, j] - sum(L[j][k] ** 2 for k in range(j)), _TINY))
+        d = jnp.sqrt(jnp.maximum(K[j, j] - sum(L[j][k] ** 2 for k in range(j)), _tiny(K)))
         L[j][j] = d
         for i in range(j + 1, n):
             L[i][j] = (K[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) / d
@@ -44,7 +48,7 @@ def cholesky(K):
 
     def col(j, L):
         v = K[:, j] - L @ L[j]
-        return L.at[:, j].set(jnp.where(idx >= j, v, 0.0) / jnp.sqrt(jnp.maximum(v[j], _TINY)))
+        return L.at[:, j].set(jnp.where(idx >= j, v, 0.0) / jnp.sqrt(jnp.maximum(v[j], _tiny(K))))
 
     return jax.lax.fori_loop(0, n, col, jnp.zeros_like(K))
 

@@ -144,7 +144,7 @@ class _Exo(NamedTuple):
     data: object
 
 
-def _exo_kinematics(mx, qpos, qvel):
+def exo_kinematics(mx, qpos, qvel):
     d = mjx.make_data(mx).replace(qpos=qpos, qvel=qvel)
     d = mjx.kinematics(mx, d)
     d = mjx.com_pos(mx, d)
@@ -183,14 +183,15 @@ def _actuator_arms(mx, ex, acts):
     return jnp.stack(cols, axis=1)[6:]
 
 
-def initial_state(design, static, x0):
+def initial_state(design, static, x0, mx=None, sites=None):
     """Exo on the human at rest relative to it: joint angles/rates from the human's; strap exo
-    points at the human strap points (zero force)."""
-    mx = exo_arrays(static.mx, design, static.fit)
+    points at the human strap points (zero force). mx, sites: the design's exo model and strap
+    sites when the caller has them already."""
+    mx = exo_arrays(static.mx, design, static.fit) if mx is None else mx
     q = jnp.concatenate([x0.root_qpos, x0.exo_q])
     v = jnp.concatenate([x0.root_qvel, x0.exo_qd])
-    ex = _exo_kinematics(mx, q, v)
-    sites = strap_sites(design, static)
+    ex = exo_kinematics(mx, q, v)
+    sites = strap_sites(design, static) if sites is None else sites
     local = []
     for k, name in enumerate(STRAPS):
         kb = LOAD_BODIES.index(name)
@@ -200,7 +201,7 @@ def initial_state(design, static, x0):
     return (x0.exo_q, x0.exo_qd), jnp.stack(local)
 
 
-def _strap_terms(design, x, ex, mx, sites, exo_sites):
+def strap_terms(design, x, ex, mx, sites, exo_sites):
     """Strap forces (on exo, segment frame), their world forces, points and Jacobians."""
     f, Fw, ph, Je = [], [], [], []
     for k, name in enumerate(STRAPS):
@@ -250,8 +251,8 @@ def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x
     F_A = FA_prev + lag (command - FA_prev), lag = dt / (time constant + dt).
     """
     q_e, v_e = state
-    ex = _exo_kinematics(mx, jnp.concatenate([x.root_qpos, q_e]), jnp.concatenate([x.root_qvel, v_e]))
-    f, Fw, ph, Je = _strap_terms(design, x, ex, mx, sites, exo_sites)
+    ex = exo_kinematics(mx, jnp.concatenate([x.root_qpos, q_e]), jnp.concatenate([x.root_qvel, v_e]))
+    f, Fw, ph, Je = strap_terms(design, x, ex, mx, sites, exo_sites)
     tau_S = jnp.einsum("kvi,ki->v", Je, Fw)                      # (12,) strap forces on the exo
     M_A = _actuator_arms(mx, ex, acts)
     M_SE = jnp.concatenate([Je[k][6:] @ x.seg_R[k] for k in range(4)], axis=1)   # (6, 12)
@@ -300,7 +301,7 @@ def simulate(design, static, inputs, controller, dt):
     acts = actuator_points(design, static.fit)
     sites = strap_sites(design, static)
     x0 = jax.tree_util.tree_map(lambda a: a[0], inputs)
-    state, exo_sites = initial_state(design, static, x0)
+    state, exo_sites = initial_state(design, static, x0, mx, sites)
     lag = dt / (design["actuator_time_constant"] + dt)
 
     def step(carry, x):

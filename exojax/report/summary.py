@@ -64,6 +64,8 @@ def case_summary(subject, result):
                                      for k, n in enumerate(STRAPS)}
         out["peak_actuator_force_N"] = {n: float(act[:, ACTUATORS.index(n)].max()) for n in
                                         ("pelvis_l", "hip_l", "knee_l", "pelvis_r", "hip_r", "knee_r")}
+    if "transient" in result:
+        out["start_up_transient"] = result["transient"]
     return out
 
 

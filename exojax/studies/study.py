@@ -6,6 +6,7 @@ import jax.numpy as jnp
 
 from exojax.exo.design import check_fit
 from exojax.exo.hybrid import STRAPS, make_inputs, make_static, simulate
+from exojax.exo.settling import decay_rate_fn, periodicity_error
 from exojax.human.grf import GRF
 from exojax.human.loads import human_loads
 from exojax.human.subject import cycle_part
@@ -25,6 +26,8 @@ class Study:
         self.static = make_static(subject, mjx.put_model(exo_mjmodel()))
         self.inputs = make_inputs(subject)
         self._sim = {}
+        self._decay_rate = decay_rate_fn(self.static, self.inputs)
+        self._rates = {}   # design -> slowest strap-mode decay rate
 
     def simulator(self, controller):
         if controller not in self._sim:
@@ -51,8 +54,20 @@ class Study:
         check_simulation(case, sub.cycle_time, {"joint torque": tau, "GRF": grf.force,
                                                 "muscle activation": so.activation}, blame)
         result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
+        if exo is not None:
+            result["transient"] = self.transient(design, exo)
         result["knee_jrf"] = knee_jrf(sub, result, "l")
         return result
+
+    def transient(self, design, exo):
+        """The lead-in's start-up transient: the slowest strap mode's decay rate, the fraction of the
+        initial transient it leaves (exp(-rate * lead-in)), and the measured periodicity error."""
+        key = tuple(float(v) for leaf in jax.tree_util.tree_leaves(design) for v in jnp.ravel(jnp.asarray(leaf)))
+        if key not in self._rates:
+            self._rates[key] = self._decay_rate(design)
+        rate, lead = self._rates[key], self.subject.n_lead * self.dt
+        return {"lead_in_s": lead, "slowest_strap_mode_per_s": rate, "transient_left": float(jnp.exp(-rate * lead)),
+                "periodicity": periodicity_error(exo, self.inputs.exo_q[self.subject.cycle])}
 
 
 def knee_jrf(subject, result, side):
