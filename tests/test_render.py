@@ -218,3 +218,19 @@ def test_no_gl_is_one_line_naming_what_to_install(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("exojax: error: MUJOCO_GL: ")
     assert "libegl1" in lines[0] and "libosmesa6" in lines[0]
     assert not out.exists()
+
+
+def test_single_panel_legend_is_not_clipped(tmp_path):
+    """knee_jrf.png's layout (one panel, four cases): the legend stays inside the image, so the
+    image's left and right edge columns are background (a clipped legend runs off both edges)."""
+    from PIL import Image
+
+    from exojax.report.plots import plot_panels
+    x = np.linspace(0, 100, 101)
+    cases = {c: -1000 * (i + 1) * np.sin(x / 32) for i, c in enumerate(("noexo", "passive", "mic", "mac"))}
+    path = tmp_path / "knee_jrf.png"
+    plot_panels(path, x, {"left knee axial force (compression < 0)": cases}, "Knee joint reaction force",
+                "force (N)", ncols=1)
+    img = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    for col in (0, -1):
+        assert (img[:, col] >= 250).all()

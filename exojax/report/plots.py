@@ -103,6 +103,7 @@ def plot_panels(path, x, panels, title, ylabel, ncols=3, xlabel="gait cycle (%)"
         axes[j // ncols][j % ncols].set_visible(False)
     order = _ordered(list(handles))
     fig.suptitle(title)
+    # two legend entries per panel column fit the figure's width (one column: 2 x 2, not clipped)
     fig.legend([handles[lab] for lab in order], order, loc="outside lower center",
-               ncols=min(len(order), 6), frameon=False)
+               ncols=min(len(order), 6, 2 * ncols), frameon=False)
     _save(fig, path)
