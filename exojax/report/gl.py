@@ -11,8 +11,9 @@ import sys
 from exojax.errors import InputError
 
 BACKENDS = ("egl", "osmesa")
-INSTALL = ("install Mesa's EGL (Debian/Ubuntu: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) "
-           "or OSMesa (apt-get install libosmesa6)")
+# Debian/Ubuntu: libglvnd's EGL, Mesa's EGL vendor and software driver, and libOpenGL for PyOpenGL
+EGL_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"
+INSTALL = f"install Mesa's EGL (apt-get install {EGL_PACKAGES}) or OSMesa (apt-get install libosmesa6)"
 _PROBE = ("import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8); "
           "r.render(); r.close()")
 _chosen = None
