@@ -111,7 +111,7 @@ def snapshots(S, frames, n=8, size=SNAPSHOT_SIZE, progress=None):
     try:
         for k in it:
             pose(S, frames, k)
-            imgs.append(draw(r, S, follow(S, distance=2.25, height=0.92), frames, k))
+            imgs.append(draw(r, S, follow(S, distance=2.35, height=0.88), frames, k))
     finally:
         r.close()
         S.show_exo(True)
@@ -229,9 +229,14 @@ def _figure(w_in, h_in):
 
 
 def _save(fig, path, dpi=100):
+    """PNG with an adaptive 256-colour palette (a third of the RGB file's size, no visible loss)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-    FigureCanvasAgg(fig)
-    fig.savefig(path, format="png", dpi=dpi)
+    from PIL import Image
+    canvas = FigureCanvasAgg(fig)
+    fig.set_dpi(dpi)
+    canvas.draw()
+    rgb = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3])
+    rgb.quantize(256, method=Image.Quantize.MEDIANCUT).save(path, format="PNG", optimize=True)
     fig.clear()
 
 
@@ -248,7 +253,7 @@ def muscle_colorbar(fig, axes):
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import ListedColormap, Normalize
     cmap = ListedColormap(sc.muscle_rgb(np.linspace(0, 1, 256)))
-    cb = fig.colorbar(ScalarMappable(Normalize(0, 1), cmap), ax=list(axes), fraction=0.02, pad=0.01)
+    cb = fig.colorbar(ScalarMappable(Normalize(0, 1), cmap), ax=list(axes), fraction=0.02, pad=0.01, shrink=0.75)
     cb.set_label("muscle activation")
     return cb
 
