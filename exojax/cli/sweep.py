@@ -29,6 +29,9 @@ def add_arguments(p):
                    help="simulated time before the reported gait cycle (exo start-up transient), s")
     p.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
+    p.add_argument("--objective", choices=("peak", "effort"),
+                   help="add exojax optimize's objective (and its penalty) per design; about doubles the "
+                        "time per design (it simulates and recruits again)")
     p.add_argument("--no-plots", action="store_true", help="write the table only")
 
 
@@ -61,7 +64,7 @@ def main(args):
     if args.out.exists() and not args.out.is_dir():
         raise InputError(args.out, "exists and is not a directory")
     setup = Setup(_abs(args.motion), _abs(args.grf), args.mass, _abs(args.model), args.cutoff, args.dt,
-                  args.lead_in, not args.no_force_velocity, overrides)
+                  args.lead_in, not args.no_force_velocity, overrides, args.objective)
     check_manifest(args.out, identity(spec, setup, controllers), args.chunk)
     progress(f"sweep: {spec.n_designs} designs x {len(controllers)} controller(s) -> {args.out}")
     stats, table = run_sweep(args.out, spec, setup, controllers, case_summary, args.chunk, args.ray_address)

@@ -22,6 +22,7 @@ from exojax.human.grf import GRF
 from exojax.human.subject import cycle_part
 from exojax.muscles.recruitment import muscle_recruitment
 from exojax.studies import constraints
+from exojax.studies.objectives import design_objective
 from exojax.studies.study import knee_jrf
 from exojax.studies.sweep_spec import resolve, spec_digest
 
@@ -41,6 +42,7 @@ class Setup:
     lead_in: float = 1.0
     force_velocity: bool = True
     base_design: dict = field(default_factory=dict)   # design overrides (JSON), as in --design
+    objective: str | None = None   # exojax optimize's objective (peak|effort) as a column, or none
 
     def to_json(self):
         return dict(self.__dict__)
@@ -84,12 +86,17 @@ class Engine:
         """Compiled f(stacked designs) -> per-design case results, for a batch of n designs."""
         key = (controller, n)
         if key not in self._fn:
-            study = self.study
+            study, kind = self.study, self.setup.objective
+            # the optimizer's objective simulates and recruits again from the design (about 2x)
+            objective = None if kind is None else design_objective(study, controller, kind)
 
             def one(design):
                 r = case_result(study, controller, design)
                 r["strap_peak"], _ = constraints.peak_forces(r["exo"])
                 r["strap_excess"], r["actuator_excess"] = constraints.violations(r["exo"])
+                if objective is not None:
+                    value, aux = objective(design)
+                    r["objective"] = {kind: value, f"{kind}.penalty": aux["penalty"]}
                 return r
             names, vals = [], np.zeros((n, 0))
             c = jax.jit(jax.vmap(one)).lower(design_batch(self.base, names, vals)).compile()
@@ -119,6 +126,7 @@ class Engine:
             r = jax.tree_util.tree_map(lambda a, i=i: a[i], out)
             row = flatten(summarize(self.subject, r))
             row.update(limit_columns(r["strap_peak"], r["strap_excess"], r["actuator_excess"]))
+            row.update({f"objective.{k}": float(v) for k, v in r.get("objective", {}).items()})
             rows.append(row)
         return rows
 
