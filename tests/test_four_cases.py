@@ -1,5 +1,8 @@
-"""The paper's four-case pattern (Section 3) on the default motion and on the shared subject."""
+"""The paper's four-case pattern (Section 3) on the default motion and on the shared subject, and
+the README's peak-torque table."""
+import re
 import warnings
+from pathlib import Path
 
 import pytest
 
@@ -15,7 +18,7 @@ def _summaries(motion=None, grf=None, model=None, dt=0.001, cases=("noexo", "pas
         warnings.simplefilter("ignore")
         sub = prepare(motion, grf, None, model, dt=dt, lead_in=1.0)
     study = Study(sub, dt)
-    return sub, {c: case_summary(sub, study.run(c, default_design())) for c in cases}
+    return sub, {c: case_summary(sub, study.run(c, default_design())) for c in cases}, study
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +37,7 @@ def subject19_cases():
 def _check_passive_and_mic(s):
     n, p, mic = s["noexo"], s["passive"], s["mic"]
     rise = p["peak_grf_N"]["vertical"] / n["peak_grf_N"]["vertical"] - 1
-    assert 0.25 <= rise <= 0.40, rise
+    assert 0.31 <= rise <= 0.37, rise      # README: +34 % (paper +31 %)
     for k in ("knee_extension", "hip_flexion", "hip_extension", "hip_abduction"):
         assert p["peak_torque_Nm"][k] > n["peak_torque_Nm"][k], k
     for strap in ("femur_l", "tibia_l", "femur_r", "tibia_r"):
@@ -73,16 +76,76 @@ def test_subject19_mac_pattern(subject19_cases):
     s = subject19_cases[1]
     _check_mac(s)
     assert s["mac"]["peak_activation"]["recfem"] < s["noexo"]["peak_activation"]["recfem"]
+    # README: MAC's peak femur strap force 834 N (paper 838 N); within 5 % of the paper's
+    assert abs(s["mac"]["peak_strap_force_N"]["femur_l"]["fore_aft"] - 838.0) <= 0.05 * 838.0
 
 
-def test_actuators_within_limits(default_cases):
+@pytest.mark.parametrize("motion", ["default", pytest.param("subject19", marks=needs_shared)])
+def test_unclamped_actuator_demand_within_the_paper_limit(motion, request):
+    """With the +-4000 N limit lifted to 1e9 N, the MIC and MAC controllers' demand stays below
+    4000 N: the paper's actuators suffice and the clamp does not shape the results. Default
+    cycle: over the whole simulation; subject 19: over the reported cycle (its MAC start-up
+    transient in the lead-in reaches ~4150 N)."""
+    import numpy as np
+
+    from exojax.exo.design import apply_overrides, default_design
+    sub, _, study = request.getfixturevalue(f"{motion}_cases")
+    frames = slice(None) if motion == "default" else sub.cycle
+    free = apply_overrides(default_design(), {"actuator_limit": 1e9})
     for c in ("mic", "mac"):
-        assert max(default_cases[1][c]["peak_actuator_force_N"].values()) <= 4000.0 + 1e-6
+        demand = np.abs(np.asarray(study.simulator(c)(free, study.inputs).actuator)[frames]).max()
+        assert 1.0 < demand < 4000.0, (c, demand)
+
+
+# Known gaps against the paper's pattern (README): strict xfails flip to failures when fixed.
+@pytest.mark.xfail(strict=True, reason="known gap (README): MAC raises the default cycle's peak "
+                                       "recfem activation (0.30 -> 0.38, late stance)")
+def test_default_motion_mac_lowers_recfem(default_cases):
+    s = default_cases[1]
+    assert s["mac"]["peak_activation"]["recfem"] < s["noexo"]["peak_activation"]["recfem"]
+
+
+@needs_shared
+@pytest.mark.xfail(strict=True, reason="known gap (README): on subject 19 MAC raises the peak glmax "
+                                       "activation (0.32 -> 0.42, toe-off)")
+def test_subject19_mac_lowers_glmax(subject19_cases):
+    s = subject19_cases[1]
+    assert s["mac"]["peak_activation"]["glmax"] < s["noexo"]["peak_activation"]["glmax"]
+
+
+@pytest.mark.parametrize("motion", ["default", pytest.param("subject19", marks=needs_shared)])
+@pytest.mark.xfail(strict=True, reason="known gap: MIC leaves passive's peak hip abduction torque "
+                                       "(default 246 -> 248 Nm, subject 19 220 -> 217 Nm); the paper's "
+                                       "MIC lowers it by 15 % (171 -> 145 Nm)")
+def test_mic_lowers_hip_abduction_like_the_paper(motion, request):
+    s = request.getfixturevalue(f"{motion}_cases")[1]
+    assert s["mic"]["peak_torque_Nm"]["hip_abduction"] <= 0.9 * s["passive"]["peak_torque_Nm"]["hip_abduction"]
+
+
+def _readme_table_row(label):
+    """{case: {column: Nm}} of one row of the README's peak-torque table."""
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    row = re.search(rf"^\| {re.escape(label)} \|(.*)\|$", text, re.MULTILINE).group(1)
+    cols = ("hip_flexion", "hip_extension", "hip_abduction", "hip_rotation", "knee_extension")
+    cells = [[float(v) for v in c.split("/")] for c in row.split("|")]
+    return {case: {col: cells[j][i] for j, col in enumerate(cols)}
+            for i, case in enumerate(("noexo", "passive", "mic", "mac"))}
+
+
+@pytest.mark.parametrize("motion, label", [("default", "default cycle"),
+                                           pytest.param("subject19", "subject 19", marks=needs_shared)])
+def test_readme_peak_torque_table(motion, label, request):
+    """The README's table is what the code computes: within 2 % (+ 0.5 Nm for the rounding)."""
+    s = request.getfixturevalue(f"{motion}_cases")[1]
+    for case, row in _readme_table_row(label).items():
+        for col, claimed in row.items():
+            ours = s[case]["peak_torque_Nm"][col]
+            assert abs(ours - claimed) <= 0.02 * claimed + 0.5, (case, col, ours, claimed)
 
 
 def test_time_step_convergence_passive(default_cases):
     """All reported peaks at dt = 1 ms and 0.5 ms differ by < 2 %."""
-    _, fine = _summaries(dt=0.0005, cases=("passive",))
+    _, fine, _ = _summaries(dt=0.0005, cases=("passive",))
     coarse = default_cases[1]["passive"]
 
     def flat(d, p=""):
