@@ -63,7 +63,10 @@ def test_default_motion_passive_and_mic_pattern(default_cases):
 
 
 def test_default_motion_mac_pattern(default_cases):
-    _check_mac(default_cases[1])
+    s = default_cases[1]
+    _check_mac(s)
+    # README: on the default cycle MAC lowers the peak glmax activation below no-exo too
+    assert s["mac"]["peak_activation"]["glmax"] < s["noexo"]["peak_activation"]["glmax"]
 
 
 @needs_shared
