@@ -1,6 +1,8 @@
 """The paper's four-case study: no exo, passive exo, MIC and MAC controllers."""
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 
@@ -13,6 +15,9 @@ from exojax.human.subject import cycle_part
 from exojax.muscles.joint_reaction import SIDE_INDEX, axial, knee_force
 from exojax.muscles.recruitment import muscle_recruitment
 from exojax.studies.divergence import check_simulation
+
+
+MAC_STABLE_DT = 0.001   # s; measured on the default cycle (experiments/mac_time_step.py)
 
 
 class Study:
@@ -31,6 +36,10 @@ class Study:
 
     def simulator(self, controller):
         if controller not in self._sim:
+            if controller == "mac" and self.dt > MAC_STABLE_DT * (1 + 1e-9):
+                warnings.warn(f"--dt {self.dt:g} s: MAC's hybrid step is unstable above {MAC_STABLE_DT:g} s "
+                              "with the paper's straps (peak strap force 1.5-7 kN at 1.5-2 ms against 0.97 kN "
+                              "at 1 ms and 0.5 ms); its results at this step are not trustworthy")
             st, dt = self.static, self.dt
             self._sim[controller] = jax.jit(lambda d, x: simulate(d, st, x, controller, dt))
         return self._sim[controller]
