@@ -22,7 +22,7 @@ def main():
     for dt in args.dt:
         study = Study(prepare(dt=dt, lead_in=0.3), dt)
         strap = np.abs(np.asarray(study.simulator("mac")(default_design(), study.inputs).strap)).max(axis=(1, 2))
-        peaks = [round(float(p)) for p in np.array_split(strap, 8) for p in [p.max()]]
+        peaks = [round(float(c.max())) for c in np.array_split(strap, 8)]
         print(f"dt {dt * 1e3:.1f} ms: peak strap force per eighth of the run (N) {peaks}", flush=True)
 
 
