@@ -143,6 +143,24 @@ def test_grf_arrow_under_stance_foot_and_none_in_flight(case, renderer):
     assert not ((seg[..., 1] == DECOR) & (seg[..., 0] == TAG["grf"])).any()
 
 
+def test_noexo_frames_show_no_exo(case, renderer):
+    """A case without the exo (exo_q None, as noexo) renders no exo part, actuator or link."""
+    from exojax.report.render import draw, follow, pose
+    frames, S = case
+    k, _ = _stance_frame(frames)
+    bare = frames._replace(exo_q=None, strap=None)
+    exo_geoms = np.nonzero(S.m.geom_bodyid >= S.nb)[0]
+    counts = []
+    for fr in (frames, bare):
+        S.show_exo(fr.exo_q is not None)
+        pose(S, fr, k)
+        seg = draw(renderer, S, follow(S), fr, k, grf=False, segmentation=True)
+        counts.append(((seg[..., 1] == GEOM) & np.isin(seg[..., 0], exo_geoms)).sum()
+                      + (seg[..., 1] == DECOR).sum())
+    S.show_exo(True)
+    assert counts[0] > 500 and counts[1] == 0
+
+
 def _segment_distance(p, a, b):
     """Distances of pixels p (N, 2) to the segment a-b."""
     d = b - a
@@ -234,3 +252,14 @@ def test_single_panel_legend_is_not_clipped(tmp_path):
     img = np.asarray(Image.open(path).convert("RGB")).astype(int)
     for col in (0, -1):
         assert (img[:, col] >= 250).all()
+
+
+@pytest.mark.parametrize("argv, where", [(["--case", "exo"], "--case"), (["--snapshots", "11"], "--snapshots"),
+                                          (["--speed", "0"], "--speed")])
+def test_render_bad_options_are_one_line(tmp_path, capsys, argv, where):
+    from exojax.cli import main
+    out = tmp_path / "out"
+    assert main(["render", "--out", str(out), *argv]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"exojax: error: {where}: ")
+    assert not out.exists()

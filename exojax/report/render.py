@@ -157,7 +157,7 @@ def views(S, cams, size, frames=None, k=None, **kw):
 
 
 def fig1_images(S, size=(480, 560)):
-    """The exoskeleton alone at the reference pose: 3/4 rear view and side view, joint axes drawn."""
+    """The exoskeleton alone at the reference pose: 3/4 rear and 3/4 front views, joint axes drawn."""
     ground = S.ground_z
     S.set_floor(standing(S))
     hide_human(S)
@@ -229,14 +229,15 @@ def _figure(w_in, h_in):
 
 
 def _save(fig, path, dpi=100):
-    """PNG with an adaptive 256-colour palette (a third of the RGB file's size, no visible loss)."""
+    """PNG with an adaptive, dithered 256-colour palette (a quarter of the RGB file's size)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from PIL import Image
     canvas = FigureCanvasAgg(fig)
     fig.set_dpi(dpi)
     canvas.draw()
     rgb = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3])
-    rgb.quantize(256, method=Image.Quantize.MEDIANCUT).save(path, format="PNG", optimize=True)
+    rgb.quantize(256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.FLOYDSTEINBERG).save(
+        path, format="PNG", optimize=True)
     fig.clear()
 
 
@@ -261,7 +262,7 @@ def muscle_colorbar(fig, axes):
 def write_fig1(path, S):
     imgs = fig1_images(S)
     fig = _figure(9.6, 5.8)
-    _panels(fig, imgs, ["rear three-quarter view", "side view"])
+    _panels(fig, imgs, ["rear three-quarter view", "front three-quarter view"])
     fig.suptitle("Exoskeleton: joint axes (orange arrows), actuators (yellow), exo-pelvis (green), "
                  "exo-femur/tibia (blue), load support (grey)", fontsize=9)
     _save(fig, path)
