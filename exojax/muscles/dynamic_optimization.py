@@ -10,15 +10,21 @@ interpolates linearly between its nodes. The Hessian is block tridiagonal over t
 the banded interior point (exojax.muscles.banded_qp) solves it. Without the rate bounds and
 with a node on every frame it is static optimization frame by frame.
 
-Differentiation: implicit, as in static optimization. With the solve stop_gradient'ed, one
-Newton correction on the optimality conditions of the final interior-point iterate, with the
-Newton matrix H = Q + G^T diag(z/s) G held constant, is added as delta - stop_gradient(delta):
+Polish and differentiation. The interior point identifies the active set A (rows whose
+multiplier exceeds their slack, z > s). With H = Q + G_A^T K G_A (K = KAPPA x the diagonal of Q
+of the row's variables), primal-dual active-set rounds (A = {lam + K (Gx - h) > 0}) of
+augmented-Lagrangian solves from the interior-point multipliers,
 
-    x = x* + (delta - sg(delta)),   delta = -H^{-1} (Q(theta) x* + g(theta)),
+    x <- H^{-1} (-g - G_A^T (lam - K h_A)),   lam <- lam + K (G_A x - h_A),
 
-so the value is x* and the derivative is -H^{-1} d(Qx + g)/d theta: the implicit-function
-derivative of the central-path point (dz = diag(z/s) G dx), which becomes the active-set
-derivative as the barrier parameter goes to zero (tests: central differences agree).
+land on the KKT point of A (the plain interior-point iterate is only as accurate as its barrier;
+KAPPA is moderate because the block sweep loses ~KAPPA x eps to cancellation along chains of
+active rate rows). If the polish ever leaves the feasible set, the interior-point iterate is
+kept. Gradients: with the solve stop_gradient'ed, x = x* + dx(r - sg(r)), r = Q(theta) x* +
+g(theta), where dx(.) solves the tangent problem min 1/2 dx.Q dx + r.dx s.t. G_A dx = 0 by the
+same augmented-Lagrangian steps on the held factor: the value is x*, the derivative the
+implicit-function derivative of the KKT system with A held as equalities (central differences
+agree to ~1e-6, tests/test_dynamic_recruitment.py). At an active-set change it is one-sided.
 """
 from __future__ import annotations
 
@@ -47,6 +53,47 @@ def _half_grad(mesh, x, B, d, w):
     return to_nodes(mesh, a - w * jnp.einsum("tjm,tj->tm", B, d - jnp.einsum("tjm,tm->tj", B, a)))
 
 
+KAPPA = 1e5   # active-constraint penalty of the derivative's Newton matrix, relative to diag(Q)
+
+
+def _row_weights(Q):
+    """KAPPA x the diagonal of Q of each constraint row's variables (lo, hi, rise, fall)."""
+    dq = jnp.einsum("nii->ni", Q.diag)
+    pair = jnp.maximum(dq[:-1], dq[1:])
+    return tuple(KAPPA * sc for sc in (dq, dq, pair, pair))
+
+
+def _polish(Q, g, p, q, x_ipm, s, z, rounds=3, steps=4):
+    """Primal-dual active-set rounds from the interior-point iterate: A = {lam + K (Gx - h) > 0},
+    each round a few augmented-Lagrangian solves on A. Returns x and the factor of the last A."""
+    h = bq.g_rhs(p, q, x_ipm.shape[1])
+    kappa = _row_weights(Q)
+    act = tuple(zz > ss for zz, ss in zip(z, s))
+    lam = tuple(jnp.where(a, zz, 0.0) for a, zz in zip(act, z))
+    x = x_ipm
+    for _ in range(rounds):
+        kw = tuple(jnp.where(a, k, 0.0) for a, k in zip(act, kappa))
+        fac = bq.band_factor(bq.newton_matrix(Q, kw, p, q))
+        for _ in range(steps):
+            rhs = -g + bq.gt_apply(tuple(k * hh - lm for k, hh, lm in zip(kw, h, lam)), p, q)
+            x = bq.band_solve(fac, rhs)
+            lam = tuple(lm + k * (gx - hh) for lm, k, gx, hh in zip(lam, kw, bq.g_apply(x, p, q), h))
+        act = tuple(lm + k * (gx - hh) > 0 for lm, k, gx, hh in zip(lam, kappa, bq.g_apply(x, p, q), h))
+        lam = tuple(jnp.where(a, lm, 0.0) for a, lm in zip(act, lam))
+    worst = jnp.max(jnp.stack([jnp.max(gx - hh) for gx, hh in zip(bq.g_apply(x, p, q), h)]))
+    ok = jnp.all(jnp.isfinite(x)) & (worst < 1e-9)
+    return jnp.clip(jnp.where(ok, x, x_ipm), 0.0, 1.0), fac, kw
+
+
+def _tangent(fac, kw, p, q, dr, steps=4):
+    """dx of min 1/2 dx.Q dx + dr.dx s.t. G_A dx = 0 (augmented Lagrangian on the factor of A)."""
+    mu = tuple(jnp.zeros_like(k) for k in kw)
+    for _ in range(steps):
+        dx = -bq.band_solve(fac, dr + bq.gt_apply(mu, p, q))
+        mu = tuple(m + k * gx for m, k, gx in zip(mu, kw, bq.g_apply(dx, p, q)))
+    return dx
+
+
 def recruit_dynamic(tau, R, fmax, fp, mesh, w=100.0, iters=30, tau_act=TAU_ACT, tau_deact=TAU_DEACT):
     """Dynamic recruitment of one group of muscles over a trajectory.
 
@@ -61,10 +108,9 @@ def recruit_dynamic(tau, R, fmax, fp, mesh, w=100.0, iters=30, tau_act=TAU_ACT, 
     Bs, ds, ws = jax.lax.stop_gradient((B, d, w))
     Q, g = _qp(mesh, Bs, ds, ws)
     x, s, z = bq.solve(Q, g, p, q, iters)
-    x = jax.lax.stop_gradient(jnp.clip(x, 0.0, 1.0))
-    fac = jax.lax.stop_gradient(bq.band_factor(bq.newton_matrix(Q, bq.tmap(jnp.divide, z, s), p, q)))
-    delta = -bq.band_solve(fac, _half_grad(mesh, x, B, d, w))
-    a = to_frames(mesh, x + (delta - jax.lax.stop_gradient(delta)))
+    x, fac, kw = jax.lax.stop_gradient(_polish(Q, g, p, q, x, s, z))
+    r = _half_grad(mesh, x, B, d, w)
+    a = to_frames(mesh, x + _tangent(fac, kw, p, q, r - jax.lax.stop_gradient(r)))
     force = a * fmax + fp
     res = tau - jnp.einsum("tjm,tm->tj", R, force)
     return Recruitment(a, force, res, jnp.sum(a * a, -1) + w * jnp.sum(res * res, -1))

@@ -1,0 +1,178 @@
+"""Dynamic recruitment (one banded QP over the cycle with activation dynamics): optimality by an
+independent KKT certificate (scipy NNLS), the activation-dynamics bounds on every frame, the
+static-optimization limit, the block-tridiagonal solve, and gradients vs central differences."""
+import exojax  # noqa: F401  (x64)
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+
+from exojax.muscles import banded_qp as bq
+from exojax.muscles.activation_dynamics import TAU_ACT, TAU_DEACT, make_mesh, violation
+from exojax.muscles.dynamic_optimization import recruit_dynamic
+from exojax.muscles.static_optimization import FMAX_FLOOR, recruit, smooth_max
+from exojax.synthetic import make_problem
+
+W, DT, T, M, J = 100.0, 1e-3, 60, 40, 7
+
+
+@pytest.fixture(scope="module")
+def prob():
+    return make_problem(seed=0, T=T, M=M, J=J, sat_frames=3)
+
+
+_solve = {}
+
+
+def solve(args, mesh_s):
+    if mesh_s not in _solve:
+        mesh = make_mesh(T, DT, mesh_s)
+        _solve[mesh_s] = jax.jit(lambda *a: recruit_dynamic(*a, mesh))
+    return _solve[mesh_s](*args)
+
+
+def dense_qp(args, mesh):
+    """The same QP written out densely in numpy: frame interpolation Phi, constraints G x <= h."""
+    tau, R, fmax, fp = args
+    B = R * np.maximum(fmax, FMAX_FLOOR)[:, None, :]
+    d = tau - np.einsum("tjm,tm->tj", R, fp)
+    N = len(mesh.frames)
+    Phi = np.zeros((T, N))
+    Phi[np.arange(T), mesh.node] = 1 - mesh.theta
+    Phi[np.arange(T), mesh.node + 1] += mesh.theta
+    rows, h = [], []
+    for n in range(N):
+        for i in range(M):
+            for sgn, rhs in ((-1.0, 0.0), (1.0, 1.0)):
+                r = np.zeros((N, M))
+                r[n, i] = sgn
+                rows.append(r.ravel())
+                h.append(rhs)
+    for n, step in enumerate(mesh.step):
+        for i in range(M):   # a_{n+1} - a_n <= step (1 - a_{n+1}) / tau_act; a_n - a_{n+1} <= step a_{n+1} / tau_deact
+            r = np.zeros((N, M))
+            r[n + 1, i], r[n, i] = 1 + step / TAU_ACT, -1.0
+            rows.append(r.ravel())
+            h.append(step / TAU_ACT)
+            r = np.zeros((N, M))
+            r[n, i], r[n + 1, i] = 1.0, -(1 + step / TAU_DEACT)
+            rows.append(r.ravel())
+            h.append(0.0)
+
+    def grad(x):   # gradient of sum_t |a_t|^2 + w |d_t - B_t a_t|^2 w.r.t. the node values
+        a = Phi @ x.reshape(N, M)
+        return 2 * (Phi.T @ (a - W * np.einsum("tjm,tj->tm", B, d - np.einsum("tjm,tm->tj", B, a)))).ravel()
+    return Phi, np.array(rows), np.array(h), grad
+
+
+@pytest.mark.parametrize("mesh_s", [0.001, 0.005])
+def test_kkt_certificate(prob, mesh_s):
+    """Optimality checked independently: at the solution, -grad f is a non-negative combination
+    of the active constraint normals (scipy NNLS), and the solution is feasible."""
+    r = solve(prob, mesh_s)
+    mesh = make_mesh(T, DT, mesh_s)
+    Phi, G, h, grad = dense_qp(prob, mesh)
+    x, *_ = np.linalg.lstsq(Phi, np.asarray(r.activation), rcond=None)   # node values
+    np.testing.assert_allclose(Phi @ x, r.activation, atol=1e-12)
+    slack = h - G @ x.ravel()
+    assert slack.min() > -1e-12
+    act = slack < 1e-7
+    g = grad(x)
+    _, rn = nnls(G[act].T, -g, maxiter=20 * act.sum())
+    assert rn < 1e-8 * np.abs(g).max(), (rn, np.abs(g).max())
+    # the problem exercises the activation-dynamics rows, not only the box
+    n_box = 2 * len(mesh.frames) * M
+    assert act[n_box:].sum() > 20
+
+
+def test_activation_dynamics_on_every_frame(prob):
+    """Explicit-Euler bounds a_{t+1} <= a_t + dt (1 - a_t)/tau_act, a_{t+1} >= a_t (1 - dt/tau_deact)
+    hold on every 1 ms frame (also between 5 ms nodes), and are reached (not vacuous)."""
+    for mesh_s in (0.001, 0.005):
+        a = np.asarray(solve(prob, mesh_s).activation)
+        rise, fall = violation(a, DT)
+        assert rise.max() < 1e-12 and fall.max() < 1e-12
+        assert a.min() >= -1e-12 and a.max() <= 1 + 1e-12
+        # rate-limited frames exist: rises within 1e-3 of the bound (the node-level implicit
+        # bound is a little stricter; test_kkt_certificate shows those rows active)
+        assert np.sum(rise > -1e-3) > 10
+    # static optimization violates them on the same problem (what the dynamics change)
+    rise, fall = violation(np.asarray(recruit(*prob).activation), DT)
+    assert max(rise.max(), fall.max()) > 0.1
+
+
+def test_static_limit_when_the_bounds_are_slack():
+    """Torques from slowly varying activations: the static solution already satisfies the rate
+    bounds, so the dynamic optimum on a 1 ms mesh (same cost, strictly convex) must equal it."""
+    rng = np.random.default_rng(3)
+    tau, R, fmax, fp = make_problem(seed=3, T=T, M=M, J=J, sat_frames=0)
+    R = np.broadcast_to(R[:1], R.shape).copy()
+    fmax = np.broadcast_to(fmax[:1], fmax.shape).copy()
+    fp = np.zeros_like(fp)
+    s = np.sin(np.linspace(0, np.pi, T))[:, None]
+    a_true = 0.3 * rng.random(M)[None] * (0.95 + 0.05 * s)
+    tau = np.einsum("tjm,tm->tj", R, a_true * fmax)
+    st = np.asarray(recruit(tau, R, fmax, fp).activation)
+    rise, fall = violation(st, DT)
+    assert max(rise.max(), fall.max()) < 1e-12    # the premise (a = 0 on both frames: equality)
+    dyn = np.asarray(solve((tau, R, fmax, fp), 0.001).activation)
+    np.testing.assert_allclose(dyn, st, atol=1e-8)
+
+
+def test_band_solve_matches_dense():
+    rng = np.random.default_rng(0)
+    N, m = 7, 5
+    X = rng.standard_normal((N, m, m))
+    diag = np.einsum("nij,nkj->nik", X, X) + 3 * np.eye(m)
+    off = 0.4 * rng.standard_normal((N - 1, m, m))
+    H = np.zeros((N * m, N * m))
+    for n in range(N):
+        H[n * m:(n + 1) * m, n * m:(n + 1) * m] = diag[n]
+    for n in range(N - 1):
+        H[n * m:(n + 1) * m, (n + 1) * m:(n + 2) * m] = off[n]
+        H[(n + 1) * m:(n + 2) * m, n * m:(n + 1) * m] = off[n].T
+    r = rng.standard_normal((N, m))
+    band = bq.Band(jnp.asarray(diag), jnp.asarray(off))
+    x = bq.band_solve(bq.band_factor(band), jnp.asarray(r))
+    np.testing.assert_allclose(np.asarray(x).ravel(), np.linalg.solve(H, r.ravel()), rtol=1e-11, atol=1e-12)
+    np.testing.assert_allclose(bq.band_matvec(band, jnp.asarray(r)).ravel(), H @ r.ravel(), rtol=1e-13)
+    np.testing.assert_allclose(bq.spd_inverse(jnp.asarray(diag[0])), np.linalg.inv(diag[0]), rtol=1e-11, atol=1e-13)
+
+
+def _losses(mesh):
+    def cost(tau, fmax, R, fp):
+        return jnp.sum(recruit_dynamic(tau, R, fmax, fp, mesh).cost)
+
+    def peak(tau, fmax, R, fp):
+        return smooth_max(recruit_dynamic(tau, R, fmax, fp, mesh).activation.reshape(-1), 0.05)
+    return {"cost": cost, "smooth peak": peak}
+
+
+@pytest.mark.parametrize("wrt", [0, 1], ids=["tau", "fmax"])
+def test_gradients_match_central_differences(prob, wrt):
+    """d/d tau and d/d fmax of the summed cost and of a smooth peak activation, float64 central
+    differences, relative error < 1e-4, along random directions."""
+    tau, R, fmax, fp = prob
+    mesh = make_mesh(T, DT, 0.005)
+    x0 = (tau, fmax)[wrt]
+    rng = np.random.default_rng(7)
+    v = rng.standard_normal(x0.shape) * np.abs(x0)
+    eps = 1e-5   # relative; the polished solve is smooth to ~1e-9, so smaller steps see rounding
+    for name, f in _losses(mesh).items():
+        fj = jax.jit(f)
+        g = jax.jit(jax.grad(f, argnums=wrt))(tau, fmax, R, fp)
+        ad = float(jnp.sum(g * v))
+        args = lambda x: (x, fmax) if wrt == 0 else (tau, x)  # noqa: E731
+        fd = (float(fj(*args(x0 + eps * v), R, fp)) - float(fj(*args(x0 - eps * v), R, fp))) / (2 * eps)
+        assert abs(ad - fd) <= 1e-4 * abs(fd), (name, ad, fd)
+
+
+def test_vmap_over_designs(prob):
+    """vmapped over a batch (e.g. designs scaling the torques) equals one solve per member."""
+    tau, R, fmax, fp = prob
+    mesh = make_mesh(T, DT, 0.005)
+    scales = jnp.array([0.7, 1.0])
+    out = jax.jit(jax.vmap(lambda s: recruit_dynamic(tau * s, R, fmax, fp, mesh).activation))(scales)
+    for k, s in enumerate(scales):
+        np.testing.assert_allclose(out[k], solve((tau * float(s), R, fmax, fp), 0.005).activation, atol=1e-10)
