@@ -17,6 +17,9 @@ def add_arguments(r):
                    help="simulated time before the reported gait cycle (exo start-up transient), s")
     r.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
+    r.add_argument("--recruitment", default="static",
+                   help="muscle recruitment: static (the paper's static optimization, rigid tendons) or "
+                        "dynamic (activation dynamics over the cycle, compliant tendons)")
 
 
 def main(args):
@@ -37,6 +40,9 @@ def main(args):
         raise InputError("--use-measured-grf", "needs --grf with measured ground reaction forces")
     if args.use_measured_grf and any(c != "noexo" for c in cases):
         raise InputError("--use-measured-grf", "measured GRF only applies to the noexo case")
+    from exojax.muscles.recruitment import METHODS
+    if args.recruitment not in METHODS:
+        raise InputError("--recruitment", f"unknown method '{args.recruitment}' (choose from {', '.join(METHODS)})")
     if not args.lead_in >= 0:
         raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
     design = load_design(args.design)
@@ -45,7 +51,7 @@ def main(args):
     subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt,
                       lead_in=args.lead_in if exo_cases else 0.0)
     from exojax.studies.study import Study
-    study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf)
+    study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf, args.recruitment)
     results = {}
     for c in cases:
         progress(f"case {c}" + (" (compiling the hybrid simulation)" if c in exo_cases else ""))
@@ -57,6 +63,7 @@ def main(args):
                    "grf": "measured" if args.use_measured_grf else "predicted"},
         "design": str(args.design) if args.design else "paper defaults",
         "static_optimization": {"weight": 100.0, "force_velocity": not args.no_force_velocity,
+                                "method": args.recruitment,
                                 "coordinates": [subject.human.coords[i - 6] for i in subject.so_coords]},
         "cases": {c: report.case_summary(subject, r) for c, r in results.items()},
     }

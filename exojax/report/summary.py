@@ -9,6 +9,7 @@ from exojax.exo.hybrid import STRAPS
 from exojax.exo.model import ACTUATORS
 from exojax.human.spec import SIDES
 from exojax.io.opensim import write_csv, write_sto
+from exojax.muscles.reserves import reserve_names, reserve_peaks
 from exojax.report.plots import plot_panels
 from exojax.studies import metrics
 
@@ -56,7 +57,9 @@ def case_summary(subject, result):
             "static_optimization": {"max_residual_Nm": float(np.abs(res).max()),
                                     "mean_abs_residual_Nm": float(np.abs(res).mean()),
                                     "frames_residual_below_2pct_peak": float(
-                                        np.mean(np.all(np.abs(res) < 0.02 * peak, axis=1)))}}
+                                        np.mean(np.all(np.abs(res) < 0.02 * peak, axis=1)))},
+            "peak_reserve_Nm": reserve_peaks(human, subject.so_coords, res),
+            "muscles_saturated": int(np.sum(np.asarray(so.activation).max(axis=0) >= 0.99))}
     exo = result.get("exo")
     if exo is not None:
         st, act = np.abs(np.asarray(exo.strap)), np.abs(np.asarray(exo.actuator))
@@ -81,6 +84,8 @@ def write_case(out, case, subject, result):
     _write_both(out, f"{case}_torques", t, [f"{c}_moment" for c in human.coords],
                 metrics.osim_torques(human, result["tau"]))
     _write_both(out, f"{case}_activations", t, list(human.muscles), np.asarray(result["recruitment"].activation))
+    _write_both(out, f"{case}_reserves", t, [f"{n}_reserve" for n in reserve_names(human, subject.so_coords)],
+                np.asarray(result["recruitment"].residual))
     _write_both(out, f"{case}_knee_jrf", t, ["knee_l_axial_force"], np.asarray(result["knee_jrf"])[:, None])
     exo = result.get("exo")
     if exo is not None:

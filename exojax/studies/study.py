@@ -23,11 +23,12 @@ MAC_STABLE_DT = 0.001   # s; measured on the default cycle (experiments/mac_time
 class Study:
     """Everything shared by the cases of one subject: inputs, compiled simulators."""
 
-    def __init__(self, subject, dt, force_velocity=True, use_measured=False):
+    def __init__(self, subject, dt, force_velocity=True, use_measured=False, recruitment="static"):
         from exojax._mjx import mjx
         from exojax.exo.model import exo_mjmodel
         self.subject, self.dt = subject, dt
         self.force_velocity, self.use_measured = force_velocity, use_measured
+        self.recruitment = recruitment   # muscle recruitment method: 'static' | 'dynamic'
         self.static = make_static(subject, mjx.put_model(exo_mjmodel()))
         self.inputs = make_inputs(subject)
         self._sim = {}
@@ -59,7 +60,7 @@ class Study:
             exo = cycle_part(sub, out)
             grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
             tau = exo.tau
-        so = muscle_recruitment(sub, tau, self.force_velocity)
+        so = muscle_recruitment(sub, tau, self.force_velocity, method=self.recruitment)
         check_simulation(case, sub.cycle_time, {"joint torque": tau, "GRF": grf.force,
                                                 "muscle activation": so.activation}, blame)
         result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
@@ -93,7 +94,7 @@ def knee_jrf(subject, result, side):
     return axial(F, jnp.asarray(tr.xmat[cyc, tibia]))
 
 
-def run_noexo(subject, use_measured=False, force_velocity=True):
+def run_noexo(subject, use_measured=False, force_velocity=True, recruitment="static"):
     grf, tau = cycle_part(subject, human_loads(subject, use_measured=use_measured))
-    so = muscle_recruitment(subject, tau, force_velocity)
+    so = muscle_recruitment(subject, tau, force_velocity, method=recruitment)
     return {"grf": grf, "tau": tau, "recruitment": so}
