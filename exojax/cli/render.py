@@ -21,6 +21,8 @@ def add_arguments(r):
     r.add_argument("--speed", type=finite, default=0.25, help="video playback speed (x real time, 30 fps)")
     r.add_argument("--no-video", action="store_true", help="figures only")
     r.add_argument("--gif", action="store_true", help="also write cycle.gif (half size)")
+    r.add_argument("--straps", action="store_true",
+                   help="strap force arrows in fig4 and the video (x red, y green, z blue, 0.4 m per kN)")
 
 
 def _check(args):
@@ -71,9 +73,9 @@ def main(args):
             render.write_fig3(tmp / FIGURES[2], S, frames)
         else:
             progress("fig3_straps.png skipped: the noexo case has no straps")
-        render.write_fig4(tmp / FIGURES[3], S, frames, args.snapshots, progress=_bar("fig4"))
+        render.write_fig4(tmp / FIGURES[3], S, frames, args.snapshots, progress=_bar("fig4"), straps=args.straps)
         if not args.no_video:
             n = video.write_video(tmp / "cycle.mp4", S, frames, args.speed, progress=_bar("cycle.mp4"),
-                                  gif=tmp / "cycle.gif" if args.gif else None)
+                                  gif=tmp / "cycle.gif" if args.gif else None, straps=args.straps)
             progress(f"cycle.mp4: {n} frames at {video.FPS} fps ({args.speed:g}x speed)")
     progress(f"wrote {args.out}")

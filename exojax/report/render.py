@@ -76,7 +76,7 @@ def draw(r, S, cam, frames=None, k=None, grf=True, straps=False, axes=False, seg
     if frames is not None and grf:
         S.add_grf(r.scene, frames.grf_force[k], frames.grf_cop[k], frames.body_weight)
     if frames is not None and straps and frames.strap is not None:
-        S.add_straps(r.scene, frames.strap_sites, frames.strap[k])
+        S.add_straps(r.scene, frames.strap_sites, frames.strap[k], lateral=0.09)
     if segmentation:
         r.enable_segmentation_rendering()
     try:
@@ -101,7 +101,7 @@ def snapshot_indices(n_frames, n):
     return np.round(np.arange(n) * (n_frames - 1) / n).astype(int)
 
 
-def snapshots(S, frames, n=8, size=SNAPSHOT_SIZE, progress=None):
+def snapshots(S, frames, n=8, size=SNAPSHOT_SIZE, progress=None, straps=False):
     """(indices, list of RGB images) of n evenly spaced instants, side view following the pelvis."""
     idx = snapshot_indices(len(frames.time), n)
     it = progress(idx) if progress else idx
@@ -111,7 +111,7 @@ def snapshots(S, frames, n=8, size=SNAPSHOT_SIZE, progress=None):
     try:
         for k in it:
             pose(S, frames, k)
-            imgs.append(draw(r, S, follow(S, distance=2.35, height=0.88), frames, k))
+            imgs.append(draw(r, S, follow(S, distance=2.35, height=0.88), frames, k, straps=straps))
     finally:
         r.close()
         S.show_exo(True)
@@ -293,8 +293,8 @@ def write_fig3(path, S, frames, k=None):
     _save(fig, path)
 
 
-def write_fig4(path, S, frames, n=8, progress=None):
-    idx, imgs = snapshots(S, frames, n, progress=progress)
+def write_fig4(path, S, frames, n=8, progress=None, straps=False):
+    idx, imgs = snapshots(S, frames, n, progress=progress, straps=straps)
     fig = _figure(1.55 * n + 1.0, 3.9)
     axes = _panels(fig, imgs, [f"{frames.percent[k]:.0f} %" for k in idx])
     muscle_colorbar(fig, axes)

@@ -15,6 +15,7 @@ import numpy as np
 from exojax.exo.hybrid import STRAPS
 from exojax.exo.model import (
     PART_INDEX,
+    SIDE_SIGN,
     actuator_points,
     coupled_mjmodel,
     exo_geometry,
@@ -172,13 +173,16 @@ class SceneModel:
                 add_connector(scn, mujoco.mjtGeom.mjGEOM_ARROW, 0.03, c, c + F / body_weight * GRF_M_PER_BW,
                               GRF_PURPLE, "grf")
 
-    def add_straps(self, scn, sites, force_local, scale=STRAP_M_PER_N, points=None):
+    def add_straps(self, scn, sites, force_local, scale=STRAP_M_PER_N, points=None, lateral=0.0):
         """Per strap (STRAPS order), three arrows along the segment axes (x red, y green, z blue)
         from the human strap point, scaled by the force on the human (segment frame, N).
-        points: optional exo-side strap points (world) drawn as green spheres."""
+        points: optional exo-side strap points (world) drawn as green spheres. lateral: draw from
+        this far outside the strap point, towards the exo (the point itself is on the bone axis,
+        inside the limb, where a whole-body view cannot see it)."""
         for k, name in enumerate(STRAPS):
             body = self.human.body(name)
-            p, R = self.point(body, sites[k]), self.frame(body)
+            R = self.frame(body)
+            p = self.point(body, sites[k]) + R[:, 2] * SIDE_SIGN[name[-1]] * lateral
             add_sphere(scn, p, 0.016, (0.6, 0.2, 0.8, 0.6), "strap_point")
             if points is not None:
                 add_sphere(scn, points[k], 0.010, (0.1, 0.8, 0.2, 1.0), "strap_point")

@@ -45,14 +45,14 @@ def overlay(img, lines):
     return np.asarray(im)
 
 
-def frame_images(S, frames, indices, size=VIDEO_SIZE, speed=0.25, progress=None):
+def frame_images(S, frames, indices, size=VIDEO_SIZE, speed=0.25, progress=None, straps=False):
     """Rendered, annotated frames (a generator; the renderer is closed when it ends)."""
     S.show_exo(frames.exo_q is not None)
     r = rd.open_renderer(S.m, *size, **rd.VIDEO_QUALITY)
     try:
         for k in (progress(indices) if progress else indices):
             rd.pose(S, frames, k)
-            img = rd.draw(r, S, rd.follow(S, distance=2.6, height=0.9), frames, k)
+            img = rd.draw(r, S, rd.follow(S, distance=2.6, height=0.9), frames, k, straps=straps)
             head = f"{frames.case.upper()}   t = {frames.time[k]:.3f} s   gait cycle {frames.percent[k]:5.1f} %"
             yield overlay(img, [head, f"{speed:g}x speed; purple: GRF ({sc.GRF_M_PER_BW:.2f} m per body weight)"])
     finally:
@@ -71,7 +71,7 @@ def require_writer(path):
                                "(pip install 'exojax[render]'), or pass --no-video") from None
 
 
-def write_video(path, S, frames, speed=0.25, size=VIDEO_SIZE, progress=None, gif=None):
+def write_video(path, S, frames, speed=0.25, size=VIDEO_SIZE, progress=None, gif=None, straps=False):
     """Write the cycle as MP4 (H.264) to ``path``; optionally a half-size GIF to ``gif``."""
     import imageio.v2 as imageio
     idx = video_indices(frames.time, speed)
@@ -80,7 +80,7 @@ def write_video(path, S, frames, speed=0.25, size=VIDEO_SIZE, progress=None, gif
         warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)   # ffmpeg's Popen
         with imageio.get_writer(str(path), format="FFMPEG", fps=FPS, codec="libx264", quality=6,
                                 pixelformat="yuv420p", macro_block_size=16, ffmpeg_log_level="error") as w:
-            for img in frame_images(S, frames, idx, size, speed, progress=progress):
+            for img in frame_images(S, frames, idx, size, speed, progress=progress, straps=straps):
                 w.append_data(img)
                 if gif is not None:
                     gif_frames.append(img[::2, ::2])
