@@ -26,8 +26,8 @@ def gl():
 
 
 @pytest.fixture(scope="module")
-def case(gl):
-    """MAC on the default motion (no lead-in), its CaseFrames and the scene model."""
+def sim(gl):
+    """MAC on the default motion (no lead-in): its CaseFrames, the scene model, the study result."""
     from exojax.exo.design import default_design
     from exojax.human.subject import prepare
     from exojax.report.render import case_frames
@@ -38,8 +38,13 @@ def case(gl):
         sub = prepare(dt=0.001)
     design = default_design()
     study = Study(sub, 0.001)
-    frames = case_frames(study, "mac", design, study.run("mac", design))
-    return frames, SceneModel(sub.human, design, sub.ground_z)
+    result = study.run("mac", design)
+    return case_frames(study, "mac", design, result), SceneModel(sub.human, design, sub.ground_z), result
+
+
+@pytest.fixture(scope="module")
+def case(sim):
+    return sim[:2]
 
 
 @pytest.fixture(scope="module")
@@ -159,6 +164,28 @@ def test_noexo_frames_show_no_exo(case, renderer):
                       + (seg[..., 1] == DECOR).sum())
     S.show_exo(True)
     assert counts[0] > 500 and counts[1] == 0
+
+
+def test_strap_arrows_are_the_simulated_force_on_the_leg(sim, renderer):
+    """The three arrows drawn at each strap add up to the world force the simulation applies to
+    the human segment (StepOut.strap_on_human), at STRAP_M_PER_N; components under the drawing
+    threshold (1 cm of arrow) are left out, so the tolerance is two of them."""
+    from exojax.exo.hybrid import STRAPS
+    from exojax.report.render import draw, follow, pose, strap_instant
+    from exojax.report.scene import STRAP_M_PER_N, TAG
+    frames, S, result = sim
+    k = strap_instant(frames)
+    pose(S, frames, k)
+    draw(renderer, S, follow(S), frames, k, grf=False, straps=True)
+    scn = renderer.scene
+    arrows = [g for g in scn.geoms[:scn.ngeom] if g.objtype == DECOR and g.objid == TAG["strap"]]
+    world = np.asarray(result["exo"].strap_on_human[k])
+    for j, name in enumerate(STRAPS):
+        body = S.human.body(name)
+        here = [g for g in arrows if np.linalg.norm(g.pos - S.point(body, frames.strap_sites[j])) < 0.1]
+        drawn = sum((g.mat[:, 2] * g.size[2] for g in here), np.zeros(3)) / STRAP_M_PER_N
+        assert np.linalg.norm(drawn - world[j]) < 2 * 0.01 / STRAP_M_PER_N, name
+    assert np.linalg.norm(world[STRAPS.index("femur_r")]) > 500      # a loaded instant
 
 
 def _segment_distance(p, a, b):
