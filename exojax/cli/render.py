@@ -17,6 +17,8 @@ def add_arguments(r):
                    help="simulated time before the reported gait cycle (exo start-up transient), s")
     r.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
+    r.add_argument("--recruitment", default="static",
+                   help="muscle recruitment for the muscle colours: static (the paper's) or dynamic")
     r.add_argument("--snapshots", type=int, default=8, help="instants in fig4 (6-10)")
     r.add_argument("--speed", type=finite, default=0.25, help="video playback speed (x real time, 30 fps)")
     r.add_argument("--no-video", action="store_true", help="figures only")
@@ -28,6 +30,9 @@ def add_arguments(r):
 def _check(args):
     if args.case not in CASES:
         raise InputError("--case", f"unknown case '{args.case}' (choose from {', '.join(CASES)})")
+    from exojax.muscles.recruitment import METHODS
+    if args.recruitment not in METHODS:
+        raise InputError("--recruitment", f"unknown method '{args.recruitment}' (choose from {', '.join(METHODS)})")
     if not 6 <= args.snapshots <= 10:
         raise InputError("--snapshots", f"must be 6-10 instants, got {args.snapshots}")
     if not 0.01 <= args.speed <= 4:
@@ -60,7 +65,7 @@ def main(args):
     exo = args.case != "noexo"
     subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt,
                       lead_in=args.lead_in if exo else 0.0)
-    study = Study(subject, args.dt, not args.no_force_velocity)
+    study = Study(subject, args.dt, not args.no_force_velocity, recruitment=args.recruitment)
     progress(f"case {args.case}" + (" (compiling the hybrid simulation)" if exo else ""))
     result = study.run(args.case, design, str(args.design) if args.design else None)
     frames = render.case_frames(study, args.case, design, result)
