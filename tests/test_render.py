@@ -291,3 +291,21 @@ def test_render_bad_options_are_one_line(tmp_path, capsys, argv, where):
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"exojax: error: {where}: ")
     assert not out.exists()
+
+
+def test_gl_falls_back_from_egl_to_osmesa(monkeypatch):
+    """Backend choice: MUJOCO_GL's if it is one of ours, then EGL, then OSMesa; the first that makes
+    a context is activated (the probe and activation are stubbed: this checks the order)."""
+    from exojax.report import gl as glmod
+    tried, activated = [], []
+    monkeypatch.setattr(glmod, "_chosen", None)
+    monkeypatch.setattr(glmod, "_works", lambda b: tried.append(b) or b == "osmesa")
+    monkeypatch.setattr(glmod, "_activate", activated.append)
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    monkeypatch.setenv("MUJOCO_GL", "glfw")
+    assert glmod.require_gl() == "osmesa"
+    assert tried == ["egl", "osmesa"] and activated == ["osmesa"]
+    monkeypatch.setattr(glmod, "_chosen", None)
+    monkeypatch.setattr(glmod, "_works", lambda b: False)
+    with pytest.raises(InputError, match="tried egl, osmesa"):
+        glmod.require_gl()
