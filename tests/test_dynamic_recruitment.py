@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import SUBJECT19, needs_shared
 from scipy.optimize import nnls
 
 from exojax.muscles import banded_qp as bq
@@ -176,3 +177,73 @@ def test_vmap_over_designs(prob):
     out = jax.jit(jax.vmap(lambda s: recruit_dynamic(tau * s, R, fmax, fp, mesh).activation))(scales)
     for k, s in enumerate(scales):
         np.testing.assert_allclose(out[k], solve((tau * float(s), R, fmax, fp), 0.005).activation, atol=1e-10)
+
+
+# --- subject 19 (Hamner & Delp 2013), no exo, predicted GRF --------------------------------
+
+S19_DT = 0.002   # 2 ms frames keep the test short; nodes every 10 ms as in `exojax run`
+
+
+@pytest.fixture(scope="module")
+def subject19():
+    import warnings
+    from exojax.human.loads import human_loads
+    from exojax.human.subject import cycle_part, prepare
+    from exojax.muscles.recruitment import muscle_recruitment
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sub = prepare(SUBJECT19 / "IK" / "run400_ik.mot", SUBJECT19 / "ID" / "run400_grf.mot", None,
+                      SUBJECT19 / "Models" / "final.osim", dt=S19_DT)
+    grf, tau = cycle_part(sub, human_loads(sub))
+    out = {m: muscle_recruitment(sub, tau, method=m) for m in ("static", "dynamic")}
+    return sub, grf, tau, out
+
+
+def _summary(sub, grf, so):
+    from exojax.studies.study import knee_jrf
+    a = np.asarray(so.activation)
+    knee = -float(np.min(knee_jrf(sub, {"recruitment": so, "grf": grf, "exo": None}, "l"))) / sub.body_weight
+    return int(np.sum(a.max(0) >= 0.99)), float(np.abs(np.asarray(so.residual)).max()), knee
+
+
+@needs_shared
+@pytest.mark.shared
+def test_subject19_dynamics_and_reserves(subject19):
+    """Activation dynamics hold on every frame; reserves are named per coordinate and the largest
+    is at most half static optimization's max residual (<= 32 Nm, issue 7)."""
+    from exojax.muscles.reserves import reserve_peaks
+    sub, grf, tau, out = subject19
+    dyn, st = out["dynamic"], out["static"]
+    rise, fall = violation(dyn.activation, S19_DT)
+    assert rise.max() < 1e-12 and fall.max() < 1e-12
+    rise_s, fall_s = violation(st.activation, S19_DT)
+    assert max(rise_s.max(), fall_s.max()) > 0.1          # static optimization breaks them
+    # the residual is the torque the muscles do not supply
+    tr = sub.track
+    res = np.asarray(tau)[:, sub.so_coords] - np.einsum("tjm,tm->tj", tr.moment_arm[sub.cycle][:, sub.so_coords],
+                                                        np.asarray(dyn.force))
+    np.testing.assert_allclose(dyn.residual, res, atol=1e-8)
+    peaks = reserve_peaks(sub.human, sub.so_coords, dyn.residual)
+    assert set(peaks) >= {"hip_flexion_l", "knee_angle_l", "ankle_angle_l"}
+    assert max(peaks.values()) <= 32.0, peaks
+    assert max(peaks.values()) <= 0.5 * float(np.abs(np.asarray(st.residual)).max())
+
+
+@needs_shared
+@pytest.mark.shared
+@pytest.mark.xfail(strict=True, reason="issue 7 targets not reached: >19 muscles touch a >= 0.99 and the knee "
+                                      "JRF stays above 13 BW with MyoLeg's muscles (see README, Muscle recruitment)")
+def test_subject19_saturation_and_knee_targets(subject19):
+    sub, grf, _, out = subject19
+    sat, _, knee = _summary(sub, grf, out["dynamic"])
+    assert sat <= 19 and knee <= 13.0, (sat, knee)
+
+
+@needs_shared
+@pytest.mark.shared
+def test_subject19_dynamic_improves_on_static(subject19):
+    """Fewer saturated muscles than static optimization, at a knee load no more than 5 % above it."""
+    sub, grf, _, out = subject19
+    sat_s, _, knee_s = _summary(sub, grf, out["static"])
+    sat_d, _, knee_d = _summary(sub, grf, out["dynamic"])
+    assert sat_d < sat_s and knee_d <= 1.05 * knee_s, (sat_s, sat_d, knee_s, knee_d)
