@@ -29,6 +29,8 @@ def add_arguments(p):
                    help="simulated time before the reported gait cycle (exo start-up transient), s")
     p.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
+    p.add_argument("--recruitment", default="static", help="muscle recruitment: static or dynamic (as in "
+                                                          "exojax run)")
     p.add_argument("--objective", choices=("peak", "effort"),
                    help="add exojax optimize's objective (and its penalty) per design; about doubles the "
                         "time per design (it simulates and recruits again)")
@@ -56,6 +58,9 @@ def main(args):
         raise InputError("--controller", "a controller is given twice")
     if args.chunk is not None and args.chunk <= 0:
         raise InputError("--chunk", f"chunk size must be positive, got {args.chunk}")
+    from exojax.muscles.recruitment import METHODS
+    if args.recruitment not in METHODS:
+        raise InputError("--recruitment", f"unknown method '{args.recruitment}' (choose from {', '.join(METHODS)})")
     if not args.lead_in >= 0:
         raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
     base, overrides = _base_design(args.design)
@@ -64,7 +69,7 @@ def main(args):
     if args.out.exists() and not args.out.is_dir():
         raise InputError(args.out, "exists and is not a directory")
     setup = Setup(_abs(args.motion), _abs(args.grf), args.mass, _abs(args.model), args.cutoff, args.dt,
-                  args.lead_in, not args.no_force_velocity, overrides, args.objective)
+                  args.lead_in, not args.no_force_velocity, overrides, args.objective, args.recruitment)
     check_manifest(args.out, identity(spec, setup, controllers), args.chunk)
     progress(f"sweep: {spec.n_designs} designs x {len(controllers)} controller(s) -> {args.out}")
     stats, table = run_sweep(args.out, spec, setup, controllers, case_summary, args.chunk, args.ray_address)

@@ -43,6 +43,7 @@ class Setup:
     force_velocity: bool = True
     base_design: dict = field(default_factory=dict)   # design overrides (JSON), as in --design
     objective: str | None = None   # exojax optimize's objective (peak|effort) as a column, or none
+    recruitment: str = "static"    # muscle recruitment method (exojax.muscles.recruitment.METHODS)
 
     def to_json(self):
         return dict(self.__dict__)
@@ -74,7 +75,7 @@ class Engine:
         self.base = apply_overrides(default_design(), setup.base_design, "--design")
         sub = prepare(_path(setup.motion), _path(setup.grf), setup.mass, _path(setup.model), setup.cutoff,
                       setup.dt, lead_in=setup.lead_in)
-        self.study = Study(sub, setup.dt, setup.force_velocity)
+        self.study = Study(sub, setup.dt, setup.force_velocity, recruitment=setup.recruitment)
         self._fn = {}
         self.per_design_bytes = None
 
@@ -120,10 +121,14 @@ class Engine:
         """Metric rows (list of flat dicts) of the designs ``values`` (n <= chunk, padded)."""
         n = len(values)
         vals = np.concatenate([values, np.repeat(values[-1:], chunk - n, 0)]) if n < chunk else values
-        out = jax.device_get(self.batched(controller, chunk)(design_batch(self.base, names, vals)))
+        designs = design_batch(self.base, names, vals)
+        out = jax.device_get(self.batched(controller, chunk)(designs))
+        designs = jax.device_get(designs)
         rows = []
         for i in range(n):
             r = jax.tree_util.tree_map(lambda a, i=i: a[i], out)
+            # the start-up transient (strap-mode decay, periodicity): host-side, as in Study.run
+            r["transient"] = self.study.transient(jax.tree_util.tree_map(lambda a, i=i: a[i], designs), r["exo"])
             row = flatten(summarize(self.subject, r))
             row.update(limit_columns(r["strap_peak"], r["strap_excess"], r["actuator_excess"]))
             row.update({f"objective.{k}": float(v) for k, v in r.get("objective", {}).items()})
@@ -137,7 +142,7 @@ def case_result(study, controller, design):
     sub = study.subject
     exo = cycle_part(sub, study.simulator(controller)(design, study.inputs))
     grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
-    so = muscle_recruitment(sub, exo.tau, study.force_velocity)
+    so = muscle_recruitment(sub, exo.tau, study.force_velocity, method=study.recruitment)
     r = {"grf": grf, "tau": exo.tau, "recruitment": so, "exo": exo}
     r["knee_jrf"] = knee_jrf(sub, r, "l")
     return r
@@ -156,13 +161,13 @@ def limit_columns(strap_peak, strap, actuator):
 
 
 def flatten(tree, prefix=""):
-    """Nested dict -> {"a.b.c": value}."""
+    """Nested dict -> {"a.b.c": value}; array scalars become Python numbers."""
     out = {}
     for k, v in tree.items():
         if isinstance(v, dict):
             out.update(flatten(v, f"{prefix}{k}."))
         else:
-            out[f"{prefix}{k}"] = v
+            out[f"{prefix}{k}"] = v if isinstance(v, (bool, int, float, str)) else np.asarray(v).item()
     return out
 
 
