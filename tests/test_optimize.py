@@ -109,6 +109,7 @@ def test_bad_options(capsys, tmp_path, checkpoint):
     assert "positive" in _bad(capsys, ["--steps", "0"], "--steps", out)
     assert "unknown controller" in _bad(capsys, ["--controller", "pid"], "--controller", out)
     assert "unknown objective" in _bad(capsys, ["--objective", "speed"], "--objective", out)
+    assert "unknown method" in _bad(capsys, ["--recruitment", "fast"], "--recruitment", out)
     space = json.loads((ROOT / "models" / "design_space.json").read_text())
     space["families"]["femur_length"]["params"]["geometry.femur_length"]["lower"] = 0.05
     f = tmp_path / "space.json"

@@ -12,8 +12,6 @@ The true, unsmoothed per-muscle peaks are returned beside the value.
 """
 from __future__ import annotations
 
-import inspect
-
 import jax
 import jax.numpy as jnp
 
@@ -46,14 +44,8 @@ def muscle_columns(human, muscles):
     return out
 
 
-def _recruit(subject, tau, force_velocity, frames, method):
-    if method is not None and "method" in inspect.signature(muscle_recruitment).parameters:
-        return muscle_recruitment(subject, tau, force_velocity, frames, method=method)
-    return muscle_recruitment(subject, tau, force_velocity, frames)
-
-
 def design_objective(study, controller, kind="peak", muscles=REPORTED, limits=None, frames=None,
-                     temperature=TEMPERATURE, reserve_weight=RESERVE_WEIGHT, method=None):
+                     temperature=TEMPERATURE, reserve_weight=RESERVE_WEIGHT, method="static"):
     """f(design, reference=None, limits=None) -> (value, aux), pure in the design
     (``jax.value_and_grad(f, has_aux=True)``).
 
@@ -77,7 +69,7 @@ def design_objective(study, controller, kind="peak", muscles=REPORTED, limits=No
     def f(design, reference=None, limits=None):
         limits = constraints.as_numbers(default_limits if limits is None else limits)
         out = simulate(design, st, inputs, controller, dt)
-        so = _recruit(sub, out.tau[start:], study.force_velocity, slice(start, stop), method)
+        so = muscle_recruitment(sub, out.tau[start:], study.force_velocity, slice(start, stop), method=method)
         a = so.activation
         groups = jnp.stack([a[:, c].max(axis=1) for c in cols.values()])          # (m, T)
         true_peak = groups.max(axis=1)

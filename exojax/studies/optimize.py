@@ -32,6 +32,7 @@ class Settings:
     controller: str = "mac"
     families: tuple = ()
     objective: str = "peak"
+    recruitment: str = "static"   # muscle recruitment method (exojax.muscles.recruitment.METHODS)
     muscles: tuple = REPORTED
     steps: int = 30
     lr: float = 0.1
@@ -55,6 +56,9 @@ def check_settings(s, human_muscles=None):
         raise InputError("--controller", f"unknown controller '{s.controller}' (choose from {', '.join(CONTROLLERS)})")
     if s.objective not in OBJECTIVES:
         raise InputError("--objective", f"unknown objective '{s.objective}' (choose from {', '.join(OBJECTIVES)})")
+    from exojax.muscles.recruitment import METHODS
+    if s.recruitment not in METHODS:
+        raise InputError("--recruitment", f"unknown method '{s.recruitment}' (choose from {', '.join(METHODS)})")
     if not (isinstance(s.steps, int) and s.steps > 0):
         raise InputError("--steps", f"number of steps must be a positive integer, got {s.steps}")
     if not (np.isfinite(s.lr) and s.lr > 0):
@@ -168,8 +172,7 @@ def _plateau(losses, patience, tol):
     return min(losses[-patience:]) > best_before - tol * abs(best_before)
 
 
-def optimize(study, settings, space, start_design, out, resume=False, frames=None, method=None,
-             show_progress=True):
+def optimize(study, settings, space, start_design, out, resume=False, frames=None, show_progress=True):
     """Run (or resume) the optimization; checkpoints and history.csv go to ``out``."""
     import jax
     import jax.numpy as jnp
@@ -189,7 +192,7 @@ def optimize(study, settings, space, start_design, out, resume=False, frames=Non
     else:
         z, opt_state, k0, hist, ref, best, stopped = z0, opt.init(jnp.asarray(z0)), 0, [], None, None, ""
     f = design_objective(study, settings.controller, settings.objective, settings.muscles,
-                         settings.limits, frames=frames, method=method)
+                         settings.limits, frames=frames, method=settings.recruitment)
     base = jax.tree_util.tree_map(jnp.asarray, start_design)
     # limits are jit arguments: other limits reuse the compiled gradient (and the compile cache)
     loss = lambda zz, r, lim: f(space.to_design(zz, base), r, lim)
