@@ -212,8 +212,8 @@ def test_written_design_is_what_exojax_run_measures(default_run, default_mac):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
     "measured: MAC's femur strap force peaks with the knee assist in mid-stance (988 N on the paper's "
-    "design); 25 Adam steps (lr 0.1) bring it to 818 N while the mean true peak of the six muscles "
-    "rises 3.4 % (0.410 -> 0.424): the comfort limits and the 10 % activation target conflict "
+    "design); this test's 8 steps bring it to 904 N (mean true peak of the six muscles +1.5 %), 25 "
+    "steps to 818 N (+3.4 %, 0.410 -> 0.424): the comfort limits and the 10 % activation target conflict "
     "within this design space (see README, Design optimization)"))
 def test_acceptance_targets_on_the_default_cycle(default_mac):
     _accept(*default_mac)
