@@ -44,7 +44,8 @@ def test_graph_sees_the_package():
 
 
 def test_no_import_from_a_later_stage():
-    bad = [(m, d) for m, deps in import_graph().items() for d in deps
+    # the root package is the public facade (as optax's): it may hand out any stage's entry point
+    bad = [(m, d) for m, deps in import_graph().items() if m != "exojax" for d in deps
            if d != "exojax" and _stage(d) > _stage(m)]
     assert not bad, bad
 
