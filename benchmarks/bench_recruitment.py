@@ -11,10 +11,10 @@ import shutil
 import tempfile
 import time
 
-import exojax  # noqa: F401  (x64)
 import jax
 import jax.numpy as jnp
 
+import exojax  # noqa: F401  (x64)
 from exojax.muscles.static_optimization import _recruit
 
 # fresh, empty persistent cache: compile times are honest on every run

@@ -124,8 +124,7 @@ def analyze(args):
     ctrl = {n: np.asarray(traj.getControlMat(n)) for n in traj.getControlNames()}
     reserves = {}
     for c in LEG_COORDS:
-        key = [n for n in ctrl if n.endswith(f"reserve_jointset_{c.rsplit('_', 1)[0]}_{c[-1]}_{c}")
-               or n.endswith(f"_{c}")]
+        key = [n for n in ctrl if n.endswith(f"_{c}")]
         if key:
             reserves[c] = ctrl[key[0]]   # optimal force 1 Nm: control = torque in Nm
     joint = "knee_l"

@@ -1,7 +1,6 @@
 """Dynamic recruitment (one banded QP over the cycle with activation dynamics): optimality by an
 independent KKT certificate (scipy NNLS), the activation-dynamics bounds on every frame, the
 static-optimization limit, the block-tridiagonal solve, and gradients vs central differences."""
-import exojax  # noqa: F401  (x64)
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -9,6 +8,7 @@ import pytest
 from conftest import SUBJECT19, needs_shared
 from scipy.optimize import nnls
 
+import exojax  # noqa: F401  (x64)
 from exojax.muscles import banded_qp as bq
 from exojax.muscles.activation_dynamics import TAU_ACT, TAU_DEACT, make_mesh, violation
 from exojax.muscles.dynamic_optimization import recruit_dynamic
@@ -164,7 +164,7 @@ def test_gradients_match_central_differences(prob, wrt):
         fj = jax.jit(f)
         g = jax.jit(jax.grad(f, argnums=wrt))(tau, fmax, R, fp)
         ad = float(jnp.sum(g * v))
-        args = lambda x: (x, fmax) if wrt == 0 else (tau, x)  # noqa: E731
+        args = lambda x: (x, fmax) if wrt == 0 else (tau, x)
         fd = (float(fj(*args(x0 + eps * v), R, fp)) - float(fj(*args(x0 - eps * v), R, fp))) / (2 * eps)
         assert abs(ad - fd) <= 1e-4 * abs(fd), (name, ad, fd)
 
@@ -187,6 +187,7 @@ S19_DT = 0.002   # 2 ms frames keep the test short; nodes every 10 ms as in `exo
 @pytest.fixture(scope="module")
 def subject19():
     import warnings
+
     from exojax.human.loads import human_loads
     from exojax.human.subject import cycle_part, prepare
     from exojax.muscles.recruitment import muscle_recruitment
@@ -212,7 +213,7 @@ def test_subject19_dynamics_and_reserves(subject19):
     """Activation dynamics hold on every frame; reserves are named per coordinate and the largest
     is at most half static optimization's max residual (<= 32 Nm, issue 7)."""
     from exojax.muscles.reserves import reserve_peaks
-    sub, grf, tau, out = subject19
+    sub, _, tau, out = subject19
     dyn, st = out["dynamic"], out["static"]
     rise, fall = violation(dyn.activation, S19_DT)
     assert rise.max() < 1e-12 and fall.max() < 1e-12
@@ -247,3 +248,38 @@ def test_subject19_dynamic_improves_on_static(subject19):
     sat_s, _, knee_s = _summary(sub, grf, out["static"])
     sat_d, _, knee_d = _summary(sub, grf, out["dynamic"])
     assert sat_d < sat_s and knee_d <= 1.05 * knee_s, (sat_s, sat_d, knee_s, knee_d)
+
+
+def test_bad_recruitment_method_is_one_line(capsys, tmp_path):
+    from exojax.cli import main
+    code = main(["run", "--recruitment", "dynamc", "--out", str(tmp_path / "out")])
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("exojax: error:")]
+    assert code == 2 and err == ["exojax: error: --recruitment: unknown method 'dynamc' (choose from static, dynamic)"]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_design_gradient_through_dynamic_recruitment():
+    """d/d(femur strap stiffness) of MAC's smooth peak activation (hybrid simulation -> dynamic
+    recruitment), default motion, a short horizon: float64 central differences to 1e-4."""
+    import warnings
+
+    from exojax.exo.design import default_design
+    from exojax.human.subject import prepare
+    from exojax.studies.objectives import design_objective
+    from exojax.studies.study import Study
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sub = prepare(dt=0.001)
+    f = design_objective(Study(sub, 0.001), "mac", frames=slice(40, 140), method="dynamic")
+    base = default_design()
+
+    def loss(log_k):
+        d = jax.tree_util.tree_map(lambda x: x, base)
+        d["strap"]["femur"]["k"] = d["strap"]["femur"]["k"] * jnp.exp(log_k)
+        return f(d)[0]
+    g = float(jax.jit(jax.grad(loss))(0.0))
+    fj = jax.jit(loss)
+    h = 1e-4
+    fd = (float(fj(h)) - float(fj(-h))) / (2 * h)
+    assert abs(g - fd) <= 1e-4 * abs(fd) and abs(fd) > 0, (g, fd)

@@ -1,13 +1,22 @@
 """Compliant-tendon muscle capacity: MuJoCo's muscle curves re-implemented in jnp (checked against
 mju_muscleGain / mju_muscleBias), the De Groote-Fregly tendon curve, MyoLeg's Rajagopal fibre
 and tendon lengths, and the fibre kinematics of a compliant tendon."""
-import exojax  # noqa: F401  (x64)
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
 
-from exojax.muscles.tendon import C1, C2, C3, KT, capacity, fibre_state, muscle_params, tendon_length
+import exojax  # noqa: F401  (x64)
+from exojax.muscles.tendon import (
+    C1,
+    C2,
+    C3,
+    KT,
+    capacity,
+    fibre_state,
+    muscle_params,
+    tendon_length,
+)
 
 
 @pytest.fixture(scope="module")

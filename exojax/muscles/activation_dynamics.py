@@ -39,7 +39,7 @@ class Mesh(NamedTuple):
 
 def make_mesh(n_frames, dt, mesh=MESH):
     """Nodes every round(mesh / dt) frames (at least 1), and always on the last frame."""
-    k = max(1, int(round(mesh / dt)))
+    k = max(1, round(mesh / dt))
     frames = np.arange(0, n_frames, k)
     if frames[-1] != n_frames - 1:
         frames = np.append(frames, n_frames - 1)

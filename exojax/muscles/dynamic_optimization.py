@@ -32,7 +32,13 @@ import jax
 import jax.numpy as jnp
 
 from exojax.muscles import banded_qp as bq
-from exojax.muscles.activation_dynamics import TAU_ACT, TAU_DEACT, rate_coefficients, to_frames, to_nodes
+from exojax.muscles.activation_dynamics import (
+    TAU_ACT,
+    TAU_DEACT,
+    rate_coefficients,
+    to_frames,
+    to_nodes,
+)
 from exojax.muscles.static_optimization import FMAX_FLOOR, Recruitment
 
 

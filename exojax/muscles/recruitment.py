@@ -49,7 +49,8 @@ def leg_groups(subject):
         c = [j for j, n in enumerate(names) if n.endswith(f"_{s}")]
         mus.append(m)
         crd.append(c)
-    covered = sorted(sum(mus, [])) == list(range(len(human.muscles))) and sorted(sum(crd, [])) == list(range(len(idx)))
+    covered = (sorted(i for m in mus for i in m) == list(range(len(human.muscles)))
+               and sorted(j for c in crd for j in c) == list(range(len(idx))))
     cross = any(R[np.ix_(crd[1 - g], mus[g])].max(initial=0.0) > 0 for g in range(2)) if covered else True
     if cross or len(set(map(len, mus))) != 1:
         return Groups(np.arange(len(human.muscles))[None], np.arange(len(idx))[None])
