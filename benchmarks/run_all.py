@@ -137,14 +137,17 @@ def section_cache(rep):
 
 def section_gradient(rep, study_short):
     from exojax.exo.design import default_design
-    from exojax.studies.objectives import activation_objective
-    f = activation_objective(study_short, "mac")
+    from exojax.studies.objectives import design_objective
+    obj = design_objective(study_short, "mac", "peak")
+
+    def f(d):
+        return obj(d)[0]
     d = default_design()
     tf, cf = compiled(f, d)
     tg, cg = compiled(jax.grad(f), d)
-    wf, wg = warm_time(cf, d, repeats=2), warm_time(cg, d, repeats=2)
+    (wf, _), (wg, _) = warm_time(cf, d, repeats=2), warm_time(cg, d, repeats=2)
     T = len(study_short.subject.track.time)
-    rep.add("## Gradient / forward (smooth peak activation objective, all design parameters)", "",
+    rep.add("## Gradient / forward (exojax optimize's peak objective, all design parameters)", "",
             f"{T} steps (dt {study_short.dt * 1e3:.0f} ms, 0.2 s lead-in) + recruitment: forward compile {tf:.1f} s, "
             f"warm {wf:.3f} s; `jax.grad` compile {tg:.1f} s, warm {wg:.3f} s: **gradient / forward = "
             f"{wg / wf:.1f}**.", "")
