@@ -147,6 +147,12 @@ def _cli(args, timeout=1800):
                           capture_output=True, text=True, timeout=timeout)
 
 
+def _ok(r):
+    """A failed CLI run is an error, not a missed target (xfail(raises=AssertionError) keeps them apart)."""
+    if r.returncode != 0:
+        raise RuntimeError(f"exit status {r.returncode}: {r.stderr[-3000:]}")
+
+
 def _optimize(out, extra=(), steps=STEPS):
     return ["optimize", "--steps", str(steps), "--lr", str(LR), "--patience", "100", "--out", str(out), *extra]
 
@@ -154,7 +160,7 @@ def _optimize(out, extra=(), steps=STEPS):
 def _mac(out, design=None, extra=()):
     """exojax run --case mac [--design]: summary.json's mac case and peak strap magnitudes from mac_exo.csv."""
     r = _cli(["run", "--case", "mac", "--out", str(out), *extra] + (["--design", str(design)] if design else []))
-    assert r.returncode == 0, r.stderr[-3000:]
+    _ok(r)
     mac = json.loads((out / "summary.json").read_text())["cases"]["mac"]
     exo = np.genfromtxt(out / "mac_exo.csv", delimiter=",", names=True)
     straps = {s: np.sqrt(sum(exo[f"strap_{s}_{a}"] ** 2 for a in ("fore_aft", "vertical", "lateral"))).max()
@@ -180,7 +186,7 @@ def _accept(start, opt):
 def default_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("optimize") / "default"
     r = _cli(_optimize(out))
-    assert r.returncode == 0, r.stderr[-3000:]
+    _ok(r)
     return out
 
 
@@ -210,7 +216,7 @@ def test_written_design_is_what_exojax_run_measures(default_run, default_mac):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "measured: MAC's femur strap force peaks with the knee assist in mid-stance (988 N on the paper's "
     "design); this test's 8 steps bring it to 904 N (mean true peak of the six muscles +1.5 %), 25 "
     "steps to 818 N (+3.4 %, 0.410 -> 0.424): the comfort limits and the 10 % activation target conflict "
@@ -236,7 +242,7 @@ def test_sigkill_then_resume_ends_like_the_uninterrupted_run(default_run, tmp_pa
     p.wait()
     assert p.returncode == -signal.SIGKILL
     r = _cli(_optimize(out, ["--no-compare", "--resume"], steps=k))
-    assert r.returncode == 0, r.stderr[-3000:]
+    _ok(r)
     ref = (default_run / "history.csv").read_text().splitlines()
     assert (out / "history.csv").read_text().splitlines() == ref[:k + 1]
     z = ocp.CheckpointManager(out / "ckpt").restore(k, args=ocp.args.StandardRestore())["z"]
@@ -245,16 +251,23 @@ def test_sigkill_then_resume_ends_like_the_uninterrupted_run(default_run, tmp_pa
     np.testing.assert_allclose(v, row, rtol=1e-12)
 
 
+@pytest.fixture(scope="module")
+def subject19_mac(tmp_path_factory):
+    """exojax optimize on subject 19 (its --model), then exojax run --case mac with the paper's and
+    the written design."""
+    human = ["--motion", str(SUBJECT19 / "IK" / "run400_ik.mot"), "--grf", str(SUBJECT19 / "ID" / "run400_grf.mot"),
+             "--model", str(SUBJECT19 / "Models" / "final.osim")]
+    tmp = tmp_path_factory.mktemp("s19")
+    r = _cli(_optimize(tmp / "opt", ["--no-compare", *human]))
+    _ok(r)
+    return _mac(tmp / "start", None, human), _mac(tmp / "run", tmp / "opt" / "design.json", human)
+
+
 @pytest.mark.slow
 @pytest.mark.shared
 @needs_shared
-@pytest.mark.xfail(strict=True, reason=(
-    "expected from the default cycle (not yet measured here): MAC's femur strap peak is 834 N on "
-    "subject 19 with the paper's design, above the 600 N comfort limit, and lowering it costs assist"))
-def test_subject19_written_design_lowers_mac_peaks(tmp_path):
-    human = ["--motion", str(SUBJECT19 / "IK" / "run400_ik.mot"), "--grf", str(SUBJECT19 / "ID" / "run400_grf.mot"),
-             "--model", str(SUBJECT19 / "Models" / "final.osim")]
-    out = tmp_path / "s19"
-    r = _cli(human + _optimize(out, ["--no-compare"]))
-    assert r.returncode == 0, r.stderr[-3000:]
-    _accept(_mac(tmp_path / "start", None, human), _mac(tmp_path / "opt", out / "design.json", human))
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "expected from the default cycle (not measured in this session): MAC's femur strap peak is 834 N "
+    "on subject 19 with the paper's design, above the 600 N comfort limit, and lowering it costs assist"))
+def test_subject19_written_design_lowers_mac_peaks(subject19_mac):
+    _accept(*subject19_mac)
