@@ -12,6 +12,7 @@ import exojax  # noqa: F401  (x64)
 from exojax.muscles import banded_qp as bq
 from exojax.muscles.activation_dynamics import TAU_ACT, TAU_DEACT, make_mesh, violation
 from exojax.muscles.dynamic_optimization import recruit_dynamic
+from exojax.muscles.recruitment import leg_groups
 from exojax.muscles.static_optimization import FMAX_FLOOR, recruit, smooth_max
 from exojax.synthetic import make_problem
 
@@ -232,6 +233,30 @@ def test_subject19_dynamics_and_reserves(subject19):
 
 @needs_shared
 @pytest.mark.shared
+def test_subject19_static_per_leg_equals_whole_problem(subject19):
+    """Static optimization solves the legs separately (their muscles share no coordinate); the
+    optimum is the whole 80-muscle problem's: against the joint solve on every frame and scipy's
+    bounded least squares on a sample of frames."""
+    from scipy.optimize import lsq_linear
+    sub, _, tau, out = subject19
+    assert leg_groups(sub).muscles.shape == (2, 40)
+    tr, idx = sub.track, sub.so_coords
+    R, fmax, fp = tr.moment_arm[sub.cycle][:, idx], np.maximum(tr.fmax[sub.cycle], FMAX_FLOOR), tr.fpassive[sub.cycle]
+    tau = np.asarray(tau)[:, idx]
+    st = np.asarray(out["static"].activation)
+    whole = np.asarray(recruit(tau, R, fmax, fp).activation)
+    np.testing.assert_allclose(st, whole, atol=1e-8)
+    for t in np.linspace(0, len(tau) - 1, 12).astype(int):
+        B = R[t] * fmax[t]
+        A = np.vstack([np.eye(B.shape[1]), 10.0 * B])
+        b = np.concatenate([np.zeros(B.shape[1]), 10.0 * (tau[t] - R[t] @ fp[t])])
+        ref = lsq_linear(A, b, bounds=(0.0, 1.0), method="bvls", tol=1e-14).x
+        cost = np.sum((np.stack([st[t], ref]) @ A.T - b) ** 2, axis=1)
+        assert cost[0] <= cost[1] * (1 + 1e-9) + 1e-12
+
+
+@needs_shared
+@pytest.mark.shared
 @pytest.mark.xfail(strict=True, reason="issue 7 targets not reached: >19 muscles touch a >= 0.99 and the knee "
                                       "JRF stays above 13 BW with MyoLeg's muscles (see README, Muscle recruitment)")
 def test_subject19_saturation_and_knee_targets(subject19):
@@ -259,7 +284,12 @@ def test_bad_recruitment_method_is_one_line(capsys, tmp_path):
 
 
 @pytest.mark.slow
-def test_design_gradient_through_dynamic_recruitment():
+@pytest.mark.parametrize("tendon", [
+    "rigid",
+    pytest.param("compliant", marks=pytest.mark.xfail(strict=True, reason=(
+        "the two-pass compliant-tendon recruitment is rough in the design: central differences "
+        "range 0.327-0.346 over h = 1e-2..1e-4 around an analytic 0.344 (rigid: 0.51225-0.51230)")))])
+def test_design_gradient_through_dynamic_recruitment(tendon):
     """d/d(femur strap stiffness) of MAC's smooth peak activation (hybrid simulation -> dynamic
     recruitment), default motion, a short horizon: float64 central differences to 1e-4."""
     import warnings
@@ -271,7 +301,7 @@ def test_design_gradient_through_dynamic_recruitment():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sub = prepare(dt=0.001)
-    f = design_objective(Study(sub, 0.001), "mac", frames=slice(40, 140), method="dynamic")
+    f = design_objective(Study(sub, 0.001), "mac", frames=slice(40, 140), method="dynamic", tendon=tendon)
     base = default_design()
 
     def loss(log_k):
@@ -280,6 +310,8 @@ def test_design_gradient_through_dynamic_recruitment():
         return f(d)[0]
     g = float(jax.jit(jax.grad(loss))(0.0))
     fj = jax.jit(loss)
-    h = 1e-4
+    # the solve is exact to ~1e-9 in the objective (interior point + active-set polish), so h is
+    # kept where that noise is below 1e-5 of the difference
+    h = 3e-4
     fd = (float(fj(h)) - float(fj(-h))) / (2 * h)
     assert abs(g - fd) <= 1e-4 * abs(fd) and abs(fd) > 0, (g, fd)

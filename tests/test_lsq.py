@@ -2,7 +2,6 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 from scipy.optimize import lsq_linear
 
 from exojax.lsq import box_lsq

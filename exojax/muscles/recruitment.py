@@ -3,7 +3,8 @@
 Two methods (``method``):
 
 * ``static``: the paper's static optimization, frame by frame, rigid tendons
-  (exojax.muscles.static_optimization), unchanged.
+  (exojax.muscles.static_optimization), unchanged; the two legs solved as independent groups
+  (the cost separates, so the optimum is the whole problem's, at half the time).
 * ``dynamic``: one convex QP over the whole cycle with first-order activation dynamics
   (tau_act 15 ms, tau_deact 60 ms; nodes every ``mesh`` s, exojax.muscles.dynamic_optimization),
   the two legs solved as independent groups (vmapped), and compliant tendons for the long-tendon
@@ -95,6 +96,13 @@ def dynamic_recruitment(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, 
     return _grouped(groups, tau, R, fmax, fpc, solve)
 
 
+def static_recruitment(tau, R, fmax, fp, groups, w=100.0, iters=30):
+    """Static optimization on arrays, each group (leg) solved on its own: the same optimum as
+    the whole problem (the cost separates), at about half the time."""
+    return _grouped(groups, tau, R, fmax, fp, lambda t, r, fm, p: recruit(t, r, fm, p, w, iters))
+
+
+_static_jit = jax.jit(static_recruitment, static_argnames="iters")
 _dynamic_jit = jax.jit(dynamic_recruitment, static_argnames=("force_velocity", "iters"))
 
 
@@ -115,8 +123,8 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     cyc = subject.cycle if frames is None else frames
     if method == "static":
         fmax = tr.fmax if force_velocity else tr.fmax_isometric
-        return recruit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(fmax[cyc]),
-                       jnp.asarray(tr.fpassive[cyc]))
+        return _static_jit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(fmax[cyc]),
+                           jnp.asarray(tr.fpassive[cyc]), leg_groups(subject))
     if tendon not in TENDONS:
         raise InputError("--tendon", f"unknown tendon model '{tendon}' (choose from {', '.join(TENDONS)})")
     params = muscle_params(subject.human.model)

@@ -45,7 +45,8 @@ def muscle_columns(human, muscles):
 
 
 def design_objective(study, controller, kind="peak", muscles=REPORTED, limits=None, frames=None,
-                     temperature=TEMPERATURE, reserve_weight=RESERVE_WEIGHT, method="static"):
+                     temperature=TEMPERATURE, reserve_weight=RESERVE_WEIGHT, method="static",
+                     tendon="compliant"):
     """f(design, reference=None, limits=None) -> (value, aux), pure in the design
     (``jax.value_and_grad(f, has_aux=True)``).
 
@@ -69,7 +70,8 @@ def design_objective(study, controller, kind="peak", muscles=REPORTED, limits=No
     def f(design, reference=None, limits=None):
         limits = constraints.as_numbers(default_limits if limits is None else limits)
         out = simulate(design, st, inputs, controller, dt)
-        so = muscle_recruitment(sub, out.tau[start:], study.force_velocity, slice(start, stop), method=method)
+        so = muscle_recruitment(sub, out.tau[start:], study.force_velocity, slice(start, stop), method=method,
+                                tendon=tendon)
         a = so.activation
         groups = jnp.stack([a[:, c].max(axis=1) for c in cols.values()])          # (m, T)
         true_peak = groups.max(axis=1)
