@@ -81,6 +81,19 @@ def test_single_frame_and_broadcast(prob):
     np.testing.assert_allclose(rb.activation[0], r.activation[0], atol=1e-13)
 
 
+def test_frames_in_chunks_equal_all_at_once(prob):
+    """chunk (lax.map over frame blocks, the last one padded) changes the schedule, not the result
+    or its gradient."""
+    tau, R, fmax, fp, r = prob
+    chunk = 3 if len(tau) % 3 else 4          # a partial last chunk
+    rc = recruit(tau, R, fmax, fp, w=W, chunk=chunk)
+    np.testing.assert_allclose(rc.activation, r.activation, atol=1e-12)
+    np.testing.assert_allclose(rc.cost, r.cost, rtol=1e-12)
+    grads = [jax.grad(lambda t, c=c: jnp.sum(recruit(t, R, fmax, fp, w=W, chunk=c).activation ** 2))(tau)
+             for c in (None, chunk)]
+    np.testing.assert_allclose(grads[1], grads[0], atol=1e-9 * float(jnp.max(jnp.abs(grads[0]))))
+
+
 def _loss(tau, R, fmax, fp, wts):
     return jnp.sum(wts[:, None] * recruit(tau, R, fmax, fp).activation ** 2)
 

@@ -96,18 +96,19 @@ def dynamic_recruitment(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, 
     return _grouped(groups, tau, R, fmax, fpc, solve)
 
 
-def static_recruitment(tau, R, fmax, fp, groups, w=100.0, iters=30):
+def static_recruitment(tau, R, fmax, fp, groups, w=100.0, iters=30, chunk=None):
     """Static optimization on arrays, each group (leg) solved on its own: the same optimum as
-    the whole problem (the cost separates), at about half the time."""
-    return _grouped(groups, tau, R, fmax, fp, lambda t, r, fm, p: recruit(t, r, fm, p, w, iters))
+    the whole problem (the cost separates), at about half the time. chunk: frames solved at a
+    time (static_optimization.recruit)."""
+    return _grouped(groups, tau, R, fmax, fp, lambda t, r, fm, p: recruit(t, r, fm, p, w, iters, chunk))
 
 
-_static_jit = jax.jit(static_recruitment, static_argnames="iters")
+_static_jit = jax.jit(static_recruitment, static_argnames=("iters", "chunk"))
 _dynamic_jit = jax.jit(dynamic_recruitment, static_argnames=("force_velocity", "iters"))
 
 
 def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="static",
-                       tendon="compliant", mesh=MESH):
+                       tendon="compliant", mesh=MESH, chunk=None):
     """Recruitment over the moving leg coordinates (both legs, all 80 muscles), on the reported
     cycle (or the track ``frames`` slice); tau has one row per frame.
 
@@ -115,7 +116,8 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     the cycle; tendon 'compliant' or 'rigid'; mesh: node spacing, s). force_velocity=False uses
     the isometric capacity F0*FL(l) (rigid tendon): with a rigid tendon the whole
     muscle-tendon velocity is attributed to the fibres, which understates the force of
-    long-tendon muscles (soleus, gastrocnemii) in running push-off.
+    long-tendon muscles (soleus, gastrocnemii) in running push-off. chunk (static): frames
+    solved at a time, for a large outer vmap over designs (exojax sweep); results are the same.
     """
     if method not in METHODS:
         raise InputError("--recruitment", f"unknown method '{method}' (choose from {', '.join(METHODS)})")
@@ -124,7 +126,7 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     if method == "static":
         fmax = tr.fmax if force_velocity else tr.fmax_isometric
         return _static_jit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(fmax[cyc]),
-                           jnp.asarray(tr.fpassive[cyc]), leg_groups(subject))
+                           jnp.asarray(tr.fpassive[cyc]), leg_groups(subject), chunk=chunk)
     if tendon not in TENDONS:
         raise InputError("--tendon", f"unknown tendon model '{tendon}' (choose from {', '.join(TENDONS)})")
     params = muscle_params(subject.human.model)

@@ -198,7 +198,7 @@ def _solve_frame(tau, R, fmax, fp, w, iters):
     return Recruitment(a, force, res, a @ a + w * (res @ res))
 
 
-def _recruit(tau, R, fmax, fp, w, iters):
+def _recruit(tau, R, fmax, fp, w, iters, chunk=None):
     tau, R, fmax, fp = (jnp.asarray(x, jnp.float64) for x in (tau, R, fmax, fp))
     if tau.ndim == 1:
         return _solve_frame(tau, R, fmax, fp, w, iters)
@@ -206,13 +206,22 @@ def _recruit(tau, R, fmax, fp, w, iters):
     R = jnp.broadcast_to(R, (T,) + R.shape[-2:])
     fmax = jnp.broadcast_to(fmax, (T, R.shape[-1]))
     fp = jnp.broadcast_to(fp, (T, R.shape[-1]))
-    return jax.vmap(_solve_frame, (0, 0, 0, 0, None, None))(tau, R, fmax, fp, w, iters)
+    solve = jax.vmap(_solve_frame, (0, 0, 0, 0, None, None))
+    if chunk is None or T <= chunk:
+        return solve(tau, R, fmax, fp, w, iters)
+    # frames in chunks, one after the other, so that the solver's working set stays in cache
+    # under a large outer vmap (designs); the last frame pads the last chunk
+    n = -(-T // chunk)
+    parts = [jnp.concatenate([x, jnp.repeat(x[-1:], n * chunk - T, 0)]).reshape((n, chunk) + x.shape[1:])
+             for x in (tau, R, fmax, fp)]
+    out = jax.lax.map(lambda xs: solve(*xs, w, iters), parts)
+    return jax.tree_util.tree_map(lambda y: y.reshape((n * chunk,) + y.shape[2:])[:T], out)
 
 
-_recruit_jit = jax.jit(_recruit, static_argnames="iters")
+_recruit_jit = jax.jit(_recruit, static_argnames=("iters", "chunk"))
 
 
-def recruit(tau, R, fmax, fp, w=100.0, iters=30):
+def recruit(tau, R, fmax, fp, w=100.0, iters=30, chunk=None):
     """Static-optimization muscle recruitment, batched over frames.
 
     tau (T, J) desired joint torques [Nm]; R (T, J, M) moment arms [m];
@@ -220,7 +229,8 @@ def recruit(tau, R, fmax, fp, w=100.0, iters=30):
     fp (T, M) passive forces [N]. A single frame without the T axis is accepted;
     R, fmax, fp without a T axis are broadcast over frames. w > 0 is the residual
     weight, iters the fixed total iteration count (interior point + projected
-    Newton, see the module docstring). Differentiable
-    (jax.grad / vmap / jit) w.r.t. tau, R, fmax, fp and w.
+    Newton, see the module docstring). chunk: solve the frames this many at a time (lax.map),
+    for large outer vmaps; None: all at once. Differentiable (jax.grad / vmap / jit) w.r.t.
+    tau, R, fmax, fp and w.
     """
-    return _recruit_jit(tau, R, fmax, fp, w, iters)
+    return _recruit_jit(tau, R, fmax, fp, w, iters, chunk)

@@ -28,6 +28,8 @@ from exojax.studies.sweep_spec import resolve, spec_digest
 
 MEMORY_FRACTION = 0.4     # share of the available memory one chunk may use
 PROBE_CHUNK = 64          # batch compiled first; its measured memory sets the chunk size
+RECRUIT_CHUNK = 8         # frames per static-optimization step under the designs' vmap (8 x 64
+                          # designs stay in cache; 2 cores: 11-12 designs/s, unchunked 5.6)
 
 
 @dataclass
@@ -142,7 +144,7 @@ def case_result(study, controller, design):
     sub = study.subject
     exo = cycle_part(sub, study.simulator(controller)(design, study.inputs))
     grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
-    so = muscle_recruitment(sub, exo.tau, study.force_velocity, method=study.recruitment)
+    so = muscle_recruitment(sub, exo.tau, study.force_velocity, method=study.recruitment, chunk=RECRUIT_CHUNK)
     r = {"grf": grf, "tau": exo.tau, "recruitment": so, "exo": exo}
     r["knee_jrf"] = knee_jrf(sub, r, "l")
     return r
