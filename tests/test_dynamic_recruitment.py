@@ -310,8 +310,8 @@ def test_design_gradient_through_dynamic_recruitment(tendon):
         return f(d)[0]
     g = float(jax.jit(jax.grad(loss))(0.0))
     fj = jax.jit(loss)
-    # the solve is exact to ~1e-9 in the objective (interior point + active-set polish), so h is
-    # kept where that noise is below 1e-5 of the difference
+    # the solver leaves ~1e-8 of noise in f: central differences drift below h ~ 3e-5, while at
+    # h = 3e-4 (rigid) they agree with the analytic derivative to 3e-5 relative
     h = 3e-4
     fd = (float(fj(h)) - float(fj(-h))) / (2 * h)
     assert abs(g - fd) <= 1e-4 * abs(fd) and abs(fd) > 0, (g, fd)

@@ -85,7 +85,8 @@ def test_frames_in_chunks_equal_all_at_once(prob):
     """chunk (lax.map over frame blocks, the last one padded) changes the schedule, not the result
     or its gradient."""
     tau, R, fmax, fp, r = prob
-    chunk = 3 if len(tau) % 3 else 4          # a partial last chunk
+    chunk = 5
+    assert len(tau) % chunk                   # a partial last chunk
     rc = recruit(tau, R, fmax, fp, w=W, chunk=chunk)
     np.testing.assert_allclose(rc.activation, r.activation, atol=1e-12)
     np.testing.assert_allclose(rc.cost, r.cost, rtol=1e-12)

@@ -54,8 +54,8 @@ def design_objective(study, controller, kind="peak", muscles=REPORTED, limits=No
     here; jit arguments, so changing them does not recompile); reference: (m,) smooth peaks of
     the start design that the muscle-rise limit is measured from (None or inf: no rise limit).
     frames: track frames of the objective (default the reported cycle); the simulation runs
-    from the first frame to frames.stop. aux: true peaks (m,), smooth peaks, reserve,
-    effort, peak forces, penalty, objective (without penalty).
+    from the first frame to frames.stop. method, tendon: muscle_recruitment's. aux: true
+    peaks (m,), smooth peaks, reserve, effort, peak forces, penalty, objective (without penalty).
     """
     if kind not in OBJECTIVES:
         raise InputError("--objective", f"unknown objective '{kind}' (choose from {', '.join(OBJECTIVES)})")
