@@ -15,7 +15,6 @@ import jax
 import jax.numpy as jnp
 
 
-
 def _tiny(x):
     """Smallest positive normal number of x's dtype (a pivot floor that is not 0 in float32)."""
     return jnp.finfo(jnp.result_type(x)).tiny

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 from exojax.linalg import spd_solve
 
+
 def _reduced_solve(H, r, x, free):
     """Minimiser over the free variables with the others held at x."""
     f = free.astype(H.dtype)

@@ -66,7 +66,7 @@ def main(args):
     subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt,
                       lead_in=args.lead_in if exo else 0.0)
     study = Study(subject, args.dt, not args.no_force_velocity, recruitment=args.recruitment)
-    progress(f"case {args.case}" + (" (compiling the hybrid simulation)" if exo else ""))
+    progress(f"case {args.case}" + (" (hybrid simulation)" if exo else ""))
     result = study.run(args.case, design, str(args.design) if args.design else None)
     frames = render.case_frames(study, args.case, design, result)
     S = SceneModel(subject.human, design, subject.ground_z)

@@ -52,10 +52,16 @@ def main(args):
                       lead_in=args.lead_in if exo_cases else 0.0)
     from exojax.studies.study import Study
     study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf, args.recruitment)
+    source = str(args.design) if args.design else None
+    threads = study.prefetch(cases, design, source)
     results = {}
-    for c in cases:
-        progress(f"case {c}" + (" (compiling the hybrid simulation)" if c in exo_cases else ""))
-        results[c] = study.run(c, design, str(args.design) if args.design else None)
+    try:
+        for c in cases:
+            progress(f"case {c}" + (" (hybrid simulation)" if c in exo_cases else ""))
+            results[c] = study.run(c, design, source)
+    finally:
+        for t in threads:     # no exit while a compile is running
+            t.join()
     summary = {
         "subject": {"mass_kg": subject.human.mass, "model": subject.human.source},
         "motion": {"source": subject.motion.source, "gait_cycle_s": list(subject.motion.cycle),

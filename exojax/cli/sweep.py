@@ -6,9 +6,8 @@ import json
 from pathlib import Path
 
 from exojax.errors import InputError
+from exojax.exo.controllers import CONTROLLERS
 from exojax.studies.sweep_spec import DESIGN_LIMIT, SAMPLINGS
-
-CONTROLLERS = ("passive", "mic", "mac")
 
 
 def add_arguments(p):

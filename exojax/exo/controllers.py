@@ -31,6 +31,7 @@ stance-leg torques and destabilises the loop.
 """
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from exojax.linalg import spd_solve
@@ -64,7 +65,12 @@ def mac_strap_forces(design, tau_M, M_SH):
 def actuator_forces(controller, design, static, M_A, M_SE, strap_force, human_torques, human_arms):
     """F_A (6,). strap_force (4, 3): current strap forces on the exo; human_torques() -> (n,)
     human torques (see the module docstring for what MAC needs them to be); human_arms() ->
-    M_SH (8, 12). Callables are evaluated lazily."""
+    M_SH (8, 12). Callables are evaluated lazily. controller: a name, or a traced index into
+    CONTROLLERS (one compiled program for all three, lax.switch)."""
+    if not isinstance(controller, str):
+        return jax.lax.switch(controller, [
+            lambda c=c: actuator_forces(c, design, static, M_A, M_SE, strap_force, human_torques, human_arms)
+            for c in CONTROLLERS])
     lim = design["actuator_limit"]
     if controller == "passive":
         return jnp.zeros(6)

@@ -30,6 +30,7 @@ from exojax.human.loads import foot_points
 from exojax.human.spec import SIDES
 from exojax.human.track import LOAD_BODIES
 from exojax.linalg import spd_solve
+from exojax.stored import serializable
 
 ROOT = LOAD_BODIES.index("Full Body")
 # straps in the paper's order, with the exo part (body index in the exo model) they hold
@@ -37,6 +38,7 @@ STRAPS = ("femur_l", "tibia_l", "femur_r", "tibia_r")
 STRAP_EXO_BODY = {name: PART_INDEX[side][seg] for name in STRAPS for seg, side in [name.split("_")]}
 
 
+@serializable
 class Inputs(NamedTuple):
     """Per-frame human quantities the step needs (leading axis: time)."""
     root_qpos: jnp.ndarray     # (T, 7)
@@ -64,6 +66,7 @@ class Static(NamedTuple):
     seg_length: dict           # strap segment -> length used to place strap sites
 
 
+@serializable
 class StepOut(NamedTuple):
     tau: jnp.ndarray           # (n,) human generalized forces
     grf_force: jnp.ndarray     # (2, 3)

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from exojax.exo.hybrid import STRAPS, exo_arrays, exo_kinematics, initial_state, strap_sites, strap_terms
+from exojax.stored import stored_jit
 
 
 def strap_mode_matrices(design, static, x, exo_sites):
@@ -37,10 +38,10 @@ def decay_rate_fn(static, inputs, frames=None):
     xs = jax.tree_util.tree_map(lambda a: a[frames], inputs)
     x0 = jax.tree_util.tree_map(lambda a: a[0], inputs)
 
-    @jax.jit
-    def matrices(design):
+    def modes(design):
         exo_sites = initial_state(design, static, x0)[1]
         return jax.vmap(lambda x: strap_mode_matrices(design, static, x, exo_sites))(xs)
+    matrices = stored_jit(modes, "strap_modes", closure=(static, xs, x0))
 
     def rate(design):
         rates = []
@@ -48,6 +49,7 @@ def decay_rate_fn(static, inputs, frames=None):
             A = np.block([[np.zeros((6, 6)), np.eye(6)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
             rates.append(-np.linalg.eigvals(A).real.max())
         return float(min(rates))
+    rate.prefetch = matrices.prefetch    # compile in the background (exojax.stored)
     return rate
 
 

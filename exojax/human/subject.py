@@ -12,7 +12,7 @@ from exojax.human.kinematics import R_WG
 from exojax.human.model import load_human
 from exojax.human.motion import build_motion
 from exojax.human.spec import LEG_COORDS, SIDES
-from exojax.human.track import build_track
+from exojax.human.track import cached_track, support_signals
 from exojax.progress import progress
 
 LEG_SLICE = slice(6, 6 + 2 * len(LEG_COORDS))   # leg coordinates in the independent set
@@ -67,8 +67,7 @@ def find_cycle(human, table, cutoff_hz, grf=None, lead_in=0.0):
     else:
         coarse = build_motion(table, (table.time[0], table.time[-1]), cutoff_hz)
         t = coarse.t_raw
-        tr = build_track(human, t, *coarse.evaluate(t))
-        c = detect_contact(tr.wrench[:, 2], tr.foot_low, human.mass * 9.81)
+        c = detect_contact(*support_signals(human, t, *coarse.evaluate(t)), human.mass * 9.81)
         strikes = _strikes_from_contact(t, c[:, 1])
         src = table.path
     t0, t1 = table.time[0] + EDGE_S, table.time[-1] - EDGE_S
@@ -107,7 +106,7 @@ def prepare(motion_path=None, grf_path=None, mass=None, model_path=None, cutoff_
              + (f" after {n_lead * dt:.2f} s lead-in" if n_lead else ""))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # coordinate warnings were already given once
-        track = build_track(human, t, *motion.evaluate(t))
+        track = cached_track(human, t, *motion.evaluate(t), pull_from=n_lead)
     contact = detect_contact(track.wrench[:, 2], track.foot_low, human.mass * 9.81)
     measured = motion.grf_at(t)
     if measured is not None:

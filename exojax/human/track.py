@@ -15,6 +15,7 @@ import numpy as np
 
 from exojax.human.kinematics import projection, to_mujoco
 from exojax.human.spec import SIDES
+from exojax.stored import fingerprint, stored_arrays
 
 ID_DISABLE = (mujoco.mjtDisableBit.mjDSBL_CONSTRAINT | mujoco.mjtDisableBit.mjDSBL_EQUALITY
               | mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_SPRING | mujoco.mjtDisableBit.mjDSBL_DAMPER
@@ -69,27 +70,55 @@ class HumanTrack:
 
 def _lowest_point(m, d, geoms):
     """Lowest point (z) over capsules/spheres/ellipsoids of a foot, and its forward (x) position."""
-    best, bx = np.inf, 0.0
-    for g in geoms:
-        R = d.geom_xmat[g].reshape(3, 3)
-        c = d.geom_xpos[g]
-        t, s = m.geom_type[g], m.geom_size[g]
-        if t == mujoco.mjtGeom.mjGEOM_CAPSULE:
-            ends = [c + R[:, 2] * s[1], c - R[:, 2] * s[1]]
-            z = min(e[2] for e in ends) - s[0]
-            x = min(ends, key=lambda e: e[2])[0]
-        elif t == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
-            z = c[2] - np.sqrt(np.sum((R[2, :] * s[:3]) ** 2))
-            x = c[0]
-        else:
-            z, x = c[2] - s[0], c[0]
-        if z < best:
-            best, bx = z, x
-    return best, bx
+    g = np.asarray(geoms)
+    R = d.geom_xmat[g].reshape(-1, 3, 3)
+    c, size, kind = d.geom_xpos[g], m.geom_size[g], m.geom_type[g]
+    # capsule: the lower end of its axis (R[:, 2]) minus the radius
+    ax = R[:, :, 2] * size[:, 1:2]
+    down = np.where((ax[:, 2] > 0)[:, None], c - ax, c + ax)
+    z_caps, x_caps = down[:, 2] - size[:, 0], down[:, 0]
+    z_ell = c[:, 2] - np.sqrt(np.sum((R[:, 2, :] * size) ** 2, axis=1))
+    z_sph = c[:, 2] - size[:, 0]
+    capsule, ellipsoid = kind == mujoco.mjtGeom.mjGEOM_CAPSULE, kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID
+    z = np.where(capsule, z_caps, np.where(ellipsoid, z_ell, z_sph))
+    x = np.where(capsule, x_caps, c[:, 0])
+    k = int(np.argmin(z))
+    return float(z[k]), float(x[k])
 
 
-def build_track(human, time, q, qd, qdd):
-    """HumanTrack for coordinates (T, n) in motion_coordinates() order at the given times."""
+def _external_wrench(d, root):
+    """After mj_inverse: world force and moment about the origin that the motion needs."""
+    F = d.qfrc_inverse[:3].copy()
+    tau_root = d.xmat[root].reshape(3, 3) @ d.qfrc_inverse[3:6]
+    return np.concatenate([F, tau_root + np.cross(d.xpos[root], F)])
+
+
+def support_signals(human, time, q, qd, qdd):
+    """What contact detection needs, without the rest of the track: the vertical force the
+    motion needs (T,) and each foot's lowest point (T, 2)."""
+    m = human.model
+    d = mujoco.MjData(m)
+    saved = m.opt.disableflags
+    m.opt.disableflags = saved | ID_DISABLE
+    qpos, qvel, qacc = to_mujoco(human, q, qd, qdd)
+    root = human.body("Full Body")
+    fz, low = np.zeros(len(time)), np.zeros((len(time), 2))
+    try:
+        for t in range(len(time)):
+            d.qpos[:], d.qvel[:], d.qacc[:] = qpos[t], qvel[t], qacc[t]
+            mujoco.mj_inverse(m, d)
+            fz[t] = _external_wrench(d, root)[2]
+            for k, s in enumerate(SIDES):
+                low[t, k] = _lowest_point(m, d, human.foot_geoms[s])[0]
+    finally:
+        m.opt.disableflags = saved
+    return fz, low
+
+
+def build_track(human, time, q, qd, qdd, pull_from=0):
+    """HumanTrack for coordinates (T, n) in motion_coordinates() order at the given times.
+    pull_from: first frame of the muscles' pull on the shanks (knee joint reaction; zero before,
+    e.g. in a lead-in that reports no knee load)."""
     m = human.model
     d = mujoco.MjData(m)
     saved = m.opt.disableflags
@@ -111,11 +140,8 @@ def build_track(human, time, q, qd, qdd):
         for t in range(T):
             d.qpos[:], d.qvel[:], d.qacc[:] = qpos[t], qvel[t], qacc[t]
             mujoco.mj_inverse(m, d)
-            qf = d.qfrc_inverse
-            out["qfrc"][t] = qf
-            F = qf[:3].copy()
-            tau_root = d.xmat[root].reshape(3, 3) @ qf[3:6]
-            out["wrench"][t] = np.concatenate([F, tau_root + np.cross(d.xpos[root], F)])
+            out["qfrc"][t] = d.qfrc_inverse
+            out["wrench"][t] = _external_wrench(d, root)
             for k, b in enumerate(loads):
                 out["pos"][t, k] = d.xpos[b]
                 mujoco.mj_jacBody(m, d, out["jacp"][t, k], out["jacr"][t, k], b)
@@ -144,7 +170,7 @@ def build_track(human, time, q, qd, qdd):
             out["fiso"][t] = -(d.actuator_force - bias)
             out["xpos"][t], out["xmat"][t] = d.xpos, d.xmat.reshape(nb, 3, 3)
             out["com"][t] = d.subtree_com[0]
-            for k, s in enumerate(SIDES):
+            for k, s in enumerate(SIDES if t >= pull_from else ()):
                 out["mdir"][t, k] = _subtree_pull(m, d, scratch, human.body(f"tibia_{s}"))
     finally:
         m.opt.disableflags = saved
@@ -159,6 +185,15 @@ def build_track(human, time, q, qd, qdd):
         muscle_length=out["length"], muscle_velocity=out["mvel"], fmax=out["fmax"], fmax_isometric=out["fiso"],
         fpassive=out["fp"], xpos=out["xpos"], xmat=out["xmat"], com=out["com"],
         shank_inertial=out["shank"], shank_muscle_dir=out["mdir"])
+
+
+def cached_track(human, time, q, qd, qdd, pull_from=0):
+    """build_track, kept on disk for the next process with the same model, motion and source."""
+    mjb = np.zeros(mujoco.mj_sizeModel(human.model), np.uint8)
+    mujoco.mj_saveModel(human.model, None, mjb)
+    key = fingerprint(mjb, np.asarray(time, float), q, qd, qdd, pull_from)
+    arrays = stored_arrays("track", key, lambda: dataclasses.asdict(build_track(human, time, q, qd, qdd, pull_from)))
+    return HumanTrack(**arrays)
 
 
 def _subtree(m, root):

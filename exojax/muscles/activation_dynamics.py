@@ -25,11 +25,14 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from exojax.stored import serializable
+
 TAU_ACT = 0.015     # s, activation
 TAU_DEACT = 0.060   # s, deactivation
 MESH = 0.010        # s, default recruitment node spacing
 
 
+@serializable
 class Mesh(NamedTuple):
     node: np.ndarray     # (T,) left node of each frame
     theta: np.ndarray    # (T,) weight of the right node

@@ -27,12 +27,14 @@ from exojax.muscles.activation_dynamics import MESH, make_mesh
 from exojax.muscles.dynamic_optimization import recruit_dynamic
 from exojax.muscles.static_optimization import recruit
 from exojax.muscles.tendon import capacity, fibre_state, muscle_params
+from exojax.stored import serializable, stored_jit
 
 METHODS = ("static", "dynamic")
 TENDONS = ("rigid", "compliant")
 COMPLIANT_RATIO = 2.0    # compliant where tendon slack length / optimal fibre length >= this
 
 
+@serializable
 class Groups(NamedTuple):
     muscles: np.ndarray   # (G, Mg) muscle columns of each independent group (leg)
     coords: np.ndarray    # (G, Jg) columns of the recruitment coordinates; J_all = padding
@@ -103,8 +105,8 @@ def static_recruitment(tau, R, fmax, fp, groups, w=100.0, iters=30, chunk=None):
     return _grouped(groups, tau, R, fmax, fp, lambda t, r, fm, p: recruit(t, r, fm, p, w, iters, chunk))
 
 
-_static_jit = jax.jit(static_recruitment, static_argnames=("iters", "chunk"))
-_dynamic_jit = jax.jit(dynamic_recruitment, static_argnames=("force_velocity", "iters"))
+_static_jit = stored_jit(static_recruitment, "static_recruitment", static_argnames=("iters", "chunk"))
+_dynamic_jit = stored_jit(dynamic_recruitment, "dynamic_recruitment", static_argnames=("force_velocity", "iters"))
 
 
 def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="static",

@@ -60,6 +60,7 @@ import jax.numpy as jnp
 
 import exojax  # noqa: F401  (x64 + compile cache)
 from exojax.linalg import cho_solve, cholesky
+from exojax.stored import serializable
 
 FMAX_FLOOR = 1e-3   # N; floor on the active capacity (also guards negative inputs)
 EPS_ACTIVE = 1e-3   # Bertsekas epsilon for the near-bound (fixed) set
@@ -67,6 +68,7 @@ MU_MIN = 1e-13      # lower bound on the interior-point centering target
 _STEPS = 2.0 ** -jnp.arange(8.0)   # backtracking step lengths 1 .. 1/128
 
 
+@serializable
 class Recruitment(NamedTuple):
     activation: jax.Array   # (T, M)
     force: jax.Array        # (T, M) a * fmax + fp, N

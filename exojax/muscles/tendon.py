@@ -19,9 +19,12 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from exojax.stored import serializable
+
 C1, C2, C3, KT = 0.200, 0.995, 0.250, 35.0   # De Groote et al. 2016 tendon force-length curve
 
 
+@serializable
 class MuscleParams(NamedTuple):
     F0: np.ndarray      # (M,) peak isometric force, N
     L0: np.ndarray      # optimal fibre length, m

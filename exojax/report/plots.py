@@ -80,11 +80,18 @@ def plot_panels(path, x, panels, title, ylabel, ncols=3, xlabel="gait cycle (%)"
     n = len(panels)
     ncols = max(1, min(int(ncols), n))
     nrows = math.ceil(n / ncols)
-    fig = Figure(figsize=(3.6 * ncols, 2.9 * nrows + 0.6), layout="constrained")
-    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
     labels = []
     for series in panels.values():
         labels += [lab for lab in series if lab not in labels]
+    # two legend entries per panel column fit the figure's width (one column: 2 x 2, not clipped)
+    leg_cols = min(len(labels), 6, 2 * ncols)
+    # fixed margins in inches (a constrained layout costs as much as the drawing)
+    bottom = 0.5 + 0.25 * math.ceil(len(labels) / leg_cols)
+    w, h = 3.6 * ncols, 2.9 * nrows + 0.6
+    fig = Figure(figsize=(w, h))
+    fig.subplots_adjust(left=1.0 / w, right=1 - 0.15 / w, top=1 - 0.65 / h, bottom=bottom / h,
+                        wspace=0.5 / (w / ncols - 0.5), hspace=0.55 / (h / nrows - 0.55))
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
     colors = _colors(labels)
     handles = {}
     for i, (name, series) in enumerate(panels.items()):
@@ -102,8 +109,7 @@ def plot_panels(path, x, panels, title, ylabel, ncols=3, xlabel="gait cycle (%)"
     for j in range(n, nrows * ncols):
         axes[j // ncols][j % ncols].set_visible(False)
     order = _ordered(list(handles))
-    fig.suptitle(title)
-    # two legend entries per panel column fit the figure's width (one column: 2 x 2, not clipped)
-    fig.legend([handles[lab] for lab in order], order, loc="outside lower center",
-               ncols=min(len(order), 6, 2 * ncols), frameon=False)
+    fig.suptitle(title, y=1 - 0.1 / h, va="top")
+    fig.legend([handles[lab] for lab in order], order, loc="lower center", bbox_to_anchor=(0.5, 0.02 / h),
+               ncols=leg_cols, frameon=False)
     _save(fig, path)

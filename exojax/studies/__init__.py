@@ -1,3 +1,5 @@
 """Studies over the simulation: the four-case study, design objectives, optimization, sweeps."""
 
-CASES = ("noexo", "passive", "mic", "mac")   # the paper's four cases, in its order
+from exojax.exo.controllers import CONTROLLERS
+
+CASES = ("noexo",) + CONTROLLERS   # the paper's four cases, in its order

@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from exojax.errors import InputError
+from exojax.exo.controllers import CONTROLLERS
 from exojax.studies.constraints import Limits, as_numbers
 from exojax.studies.design_space import DesignSpace
 from exojax.studies.objectives import OBJECTIVES, REPORTED, muscle_columns
 
-CONTROLLERS = ("passive", "mic", "mac")
 CKPT = "ckpt"
 
 

@@ -6,6 +6,7 @@ import warnings
 import jax
 import jax.numpy as jnp
 
+from exojax.exo.controllers import CONTROLLERS
 from exojax.exo.design import check_fit
 from exojax.exo.hybrid import STRAPS, make_inputs, make_static, simulate
 from exojax.exo.settling import decay_rate_fn, periodicity_error
@@ -14,6 +15,7 @@ from exojax.human.loads import human_loads
 from exojax.human.subject import cycle_part
 from exojax.muscles.joint_reaction import SIDE_INDEX, axial, knee_force
 from exojax.muscles.recruitment import muscle_recruitment
+from exojax.stored import stored_jit
 from exojax.studies.divergence import check_simulation
 
 
@@ -32,18 +34,44 @@ class Study:
         self.static = make_static(subject, mjx.put_model(exo_mjmodel()))
         self.inputs = make_inputs(subject)
         self._sim = {}
+        self._any = None   # the cases' simulator (_simulate_case)
         self._decay_rate = decay_rate_fn(self.static, self.inputs)
         self._rates = {}   # design -> slowest strap-mode decay rate
 
     def simulator(self, controller):
+        """design, inputs -> StepOut per frame, for one controller (compiled on first use)."""
         if controller not in self._sim:
-            if controller == "mac" and self.dt > MAC_STABLE_DT * (1 + 1e-9):
-                warnings.warn(f"--dt {self.dt:g} s: MAC's hybrid step is unstable above {MAC_STABLE_DT:g} s "
-                              "with the paper's straps (peak strap force 1.5-7 kN at 1.5-2 ms against 0.97 kN "
-                              "at 1 ms and 0.5 ms); its results at this step are not trustworthy")
+            self._warn_step(controller)
             st, dt = self.static, self.dt
             self._sim[controller] = jax.jit(lambda d, x: simulate(d, st, x, controller, dt))
         return self._sim[controller]
+
+    def _warn_step(self, controller):
+        if controller == "mac" and self.dt > MAC_STABLE_DT * (1 + 1e-9):
+            warnings.warn(f"--dt {self.dt:g} s: MAC's hybrid step is unstable above {MAC_STABLE_DT:g} s "
+                          "with the paper's straps (peak strap force 1.5-7 kN at 1.5-2 ms against 0.97 kN "
+                          "at 1 ms and 0.5 ms); its results at this step are not trustworthy")
+
+    def _case_simulator(self):
+        """The cases' simulation: one program for the three controllers (the controller is an
+        argument), kept across processes (exojax.stored)."""
+        if self._any is None:
+            st, dt = self.static, self.dt
+            self._any = stored_jit(lambda d, x, c: simulate(d, st, x, c, dt), "simulate", closure=(st, dt))
+        return self._any
+
+    def _simulate_case(self, controller, design):
+        self._warn_step(controller)
+        return self._case_simulator()(design, self.inputs, jnp.int32(CONTROLLERS.index(controller)))
+
+    def prefetch(self, cases, design, source=None):
+        """Compile (or load) the exo cases' programs in background threads while the caller runs
+        other cases; returns the threads."""
+        if not any(c in CONTROLLERS for c in cases):
+            return []
+        check_fit(design, self.static.fit, source or "paper design")
+        return [self._case_simulator().prefetch(design, self.inputs, jnp.int32(0)),
+                self._decay_rate.prefetch(design)]
 
     def run(self, case, design, source=None):
         """One case. source: the design's file (None: the paper's design), named by errors."""
@@ -55,7 +83,7 @@ class Study:
             exo = None
         else:
             check_fit(design, self.static.fit, source or "paper design")
-            out = self.simulator(case)(design, self.inputs)
+            out = self._simulate_case(case, design)
             check_simulation(case, sub.track.time, out._asdict(), blame, out.q - self.inputs.exo_q)
             exo = cycle_part(sub, out)
             grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
