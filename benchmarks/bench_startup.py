@@ -12,11 +12,25 @@ import warnings
 
 
 def run_cli(cache, out):
+    """Wall time of one `exojax run`, and when (s from the start) each progress line came."""
     env = dict(os.environ, EXOJAX_JAX_CACHE=cache)
     t = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "exojax.cli", "run", "--out", out], env=env, check=True,
-                   stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t
+    p = subprocess.Popen([sys.executable, "-m", "exojax.cli", "run", "--out", out], env=env,
+                         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    marks = [(time.perf_counter() - t, line.strip()) for line in p.stderr if line.startswith("exojax: ")
+             and "warning" not in line]
+    if p.wait():
+        raise SystemExit(f"exojax run failed: {marks[-1:]}")
+    return time.perf_counter() - t, marks
+
+
+def phases(wall, marks):
+    """Time between progress lines: what each phase of the run cost."""
+    rows, prev, label = [], 0.0, "start-up (interpreter, imports, options)"
+    for at, line in marks + [(wall, "exit")]:
+        rows.append(f"  {at - prev:5.1f} s  {label}")
+        prev, label = at, line[len("exojax: "):] if line.startswith("exojax: ") else line
+    return "\n".join(rows)
 
 
 def in_process_warm():
@@ -39,11 +53,13 @@ def in_process_warm():
 def main():
     with tempfile.TemporaryDirectory() as tmp:
         cache = os.path.join(tmp, "cache")
-        cold = run_cli(cache, os.path.join(tmp, "r1"))
-        second = run_cli(cache, os.path.join(tmp, "r2"))
+        cold, cold_marks = run_cli(cache, os.path.join(tmp, "r1"))
+        second, second_marks = run_cli(cache, os.path.join(tmp, "r2"))
     warm = in_process_warm()
     print(f"exojax run, default motion, four cases: cold {cold:.1f} s (target <= 30), "
           f"second run {second:.1f} s (target <= 10); cold/second {cold / second:.1f}x")
+    print("cold run, by phase:\n" + phases(cold, cold_marks))
+    print("second run, by phase:\n" + phases(second, second_marks))
     print(f"four cases in one process, warm: {warm:.2f} s (target <= 0.5)")
 
 

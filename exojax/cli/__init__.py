@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import os
 import sys
 import traceback
 import warnings
@@ -85,11 +86,31 @@ def _warn_line(message, category, filename, lineno, file=None, line=None):
     print(f"exojax: warning: {message}", file=sys.stderr)
 
 
-def main(argv=None):
+# commands whose process may end without the interpreter's teardown (0.6-1 s of freeing compiled
+# programs): every output is written and closed when main returns, and no service (Ray, orbax's
+# background saves) is left to shut down
+FAST_EXIT = ("run",)
+
+
+def entry():
+    """The console command: main(), then exit."""
+    sys.exit(main(fast_exit=True))
+
+
+def main(argv=None, fast_exit=False):
     try:
         args = _parser().parse_args(argv)
     except SystemExit as e:      # usage errors (one line, above) and --help
         return e.code
+    code = _dispatch(args)
+    if fast_exit and args.command in FAST_EXIT:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _dispatch(args):
     warnings.showwarning = _warn_line
     try:
         check_human_options(args)
@@ -105,6 +126,3 @@ def main(argv=None):
         return 1
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())

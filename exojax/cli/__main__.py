@@ -1,5 +1,3 @@
-import sys
+from exojax.cli import entry
 
-from exojax.cli import main
-
-sys.exit(main())
+entry()
