@@ -57,9 +57,7 @@ def serializable(cls):
     return cls
 
 
-KEEP_ARRAYS = 6   # newest stored_arrays entries kept per name (a default-run track is 90 MB)
-
-
+KEEP_ARRAYS = 6   # most recently used stored_arrays entries kept per name (a default track: 90 MB)
 ROOT = None        # where stored work goes; None: beside JAX's compilation cache
 
 
@@ -112,7 +110,8 @@ class stored_jit:
     """jax.jit(fn) whose traced program a later process loads instead of re-tracing.
 
     name and closure identify fn beyond the source: closure is the pytree of constants it closes
-    over (hashed with ``fingerprint``). static_argnames are keyword arguments fixed at trace time.
+    over (hashed with ``fingerprint``). static_argnames: arguments (by name or position) fixed at
+    trace time, as jax.jit's.
     """
 
     def __init__(self, fn, name, closure=(), static_argnames=()):
