@@ -61,3 +61,19 @@ def test_lead_in_settles_the_passive_exo(setup):
     peak = float(np.abs(np.asarray(study.run("passive", design)["exo"].strap)).max())
     assert r["periodicity"]["exo_deviation_rad"] < np.deg2rad(0.1)
     assert r["periodicity"]["strap_force_n"] < 0.01 * peak
+
+
+def test_short_lead_in_warns():
+    """0.2 s before the cycle leaves exp(-rate 0.2 s) ~ 15 % of the transient: run() says so and
+    reports the same fraction."""
+    from exojax.exo.design import default_design
+    from exojax.human.subject import prepare
+    from exojax.studies.study import Study
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        study = Study(prepare(dt=0.002, lead_in=0.2), 0.002)
+    with pytest.warns(UserWarning, match="start-up transient") as rec:
+        r = study.run("passive", default_design())["transient"]
+    left = np.exp(-r["slowest_strap_mode_per_s"] * r["lead_in_s"])
+    assert r["transient_left"] == pytest.approx(left, rel=1e-12) and 0.05 < left < 0.5
+    assert f"{left:.1%}" in str(rec[-1].message)

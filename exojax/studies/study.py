@@ -20,6 +20,7 @@ from exojax.studies.divergence import check_simulation
 
 
 MAC_STABLE_DT = 0.001   # s; measured on the default cycle (experiments/mac_time_step.py)
+TRANSIENT_WARN = 1e-3   # start-up transient left at the reported cycle's start above which run() warns
 
 
 class Study:
@@ -93,7 +94,12 @@ class Study:
                                                 "muscle activation": so.activation}, blame)
         result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
         if exo is not None:
-            result["transient"] = self.transient(design, exo)
+            result["transient"] = tr = self.transient(design, exo)
+            if tr["transient_left"] > TRANSIENT_WARN:
+                warnings.warn(f"case {case}: {tr['lead_in_s']:.2f} s of motion before the reported cycle leaves "
+                              f"{tr['transient_left']:.1%} of the exo's start-up transient in it (slowest strap "
+                              f"mode {tr['slowest_strap_mode_per_s']:.1f} 1/s); give --lead-in, or a motion that "
+                              "starts earlier")
         result["knee_jrf"] = knee_jrf(sub, result, "l")
         return result
 
