@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import io
 import os
 import re
 import tempfile
@@ -82,10 +83,9 @@ def stored_arrays(name, key, compute):
         except Exception:   # corrupt: compute again and replace it
             pass
     arrays = compute()
-    with tempfile.SpooledTemporaryFile() as buf:
-        np.savez(buf, **arrays)
-        buf.seek(0)
-        _write(path, buf.read())
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    _write(path, buf.getvalue())
     old = sorted(directory.glob(f"{name}-*.npz"), key=lambda p: p.stat().st_mtime)[:-KEEP_ARRAYS]
     for p in old:
         p.unlink(missing_ok=True)
@@ -128,7 +128,7 @@ class stored_jit:
         same shapes waits for it and then runs compiled. Errors are left to that call."""
         def work():
             try:
-                jax.block_until_ready(self(*args, **dict(kwargs)))
+                jax.block_until_ready(self(*args, **kwargs))
             except Exception:
                 pass
         t = threading.Thread(target=work, daemon=True)

@@ -7,6 +7,7 @@ coordinates, coupled knee DOFs folded in), so downstream JAX code never sees the
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import jax
@@ -93,25 +94,37 @@ def _external_wrench(d, root):
     return np.concatenate([F, tau_root + np.cross(d.xpos[root], F)])
 
 
+@contextlib.contextmanager
+def _inverse_dynamics(m):
+    """MjData for prescribed-motion inverse dynamics: ID_DISABLE set on the model meanwhile."""
+    saved = m.opt.disableflags
+    m.opt.disableflags = saved | ID_DISABLE
+    try:
+        yield mujoco.MjData(m)
+    finally:
+        m.opt.disableflags = saved
+
+
+def _inverse_frames(m, d, qpos, qvel, qacc):
+    """mj_inverse frame by frame; yields each frame's index with d filled in."""
+    for t in range(len(qpos)):
+        d.qpos[:], d.qvel[:], d.qacc[:] = qpos[t], qvel[t], qacc[t]
+        mujoco.mj_inverse(m, d)
+        yield t
+
+
 def support_signals(human, time, q, qd, qdd):
     """What contact detection needs, without the rest of the track: the vertical force the
     motion needs (T,) and each foot's lowest point (T, 2)."""
     m = human.model
-    d = mujoco.MjData(m)
-    saved = m.opt.disableflags
-    m.opt.disableflags = saved | ID_DISABLE
     qpos, qvel, qacc = to_mujoco(human, q, qd, qdd)
     root = human.body("Full Body")
     fz, low = np.zeros(len(time)), np.zeros((len(time), 2))
-    try:
-        for t in range(len(time)):
-            d.qpos[:], d.qvel[:], d.qacc[:] = qpos[t], qvel[t], qacc[t]
-            mujoco.mj_inverse(m, d)
+    with _inverse_dynamics(m) as d:
+        for t in _inverse_frames(m, d, qpos, qvel, qacc):
             fz[t] = _external_wrench(d, root)[2]
             for k, s in enumerate(SIDES):
                 low[t, k] = _lowest_point(m, d, human.foot_geoms[s])[0]
-    finally:
-        m.opt.disableflags = saved
     return fz, low
 
 
@@ -120,9 +133,6 @@ def build_track(human, time, q, qd, qdd, pull_from=0):
     pull_from: first frame of the muscles' pull on the shanks (knee joint reaction; zero before,
     e.g. in a lead-in that reports no knee load)."""
     m = human.model
-    d = mujoco.MjData(m)
-    saved = m.opt.disableflags
-    m.opt.disableflags = saved | ID_DISABLE
     qpos, qvel, qacc = to_mujoco(human, q, qd, qdd)
     P = projection(human, qpos)
     T, nv, nu, nb, K = len(time), m.nv, m.nu, m.nbody, len(LOAD_BODIES)
@@ -136,10 +146,8 @@ def build_track(human, time, q, qd, qdd, pull_from=0):
     root = human.body("Full Body")
     moment = np.zeros((nu, nv))
     scratch = mujoco.MjData(m)
-    try:
-        for t in range(T):
-            d.qpos[:], d.qvel[:], d.qacc[:] = qpos[t], qvel[t], qacc[t]
-            mujoco.mj_inverse(m, d)
+    with _inverse_dynamics(m) as d:
+        for t in _inverse_frames(m, d, qpos, qvel, qacc):
             out["qfrc"][t] = d.qfrc_inverse
             out["wrench"][t] = _external_wrench(d, root)
             for k, b in enumerate(loads):
@@ -172,8 +180,6 @@ def build_track(human, time, q, qd, qdd, pull_from=0):
             out["com"][t] = d.subtree_com[0]
             for k, s in enumerate(SIDES if t >= pull_from else ()):
                 out["mdir"][t, k] = _subtree_pull(m, d, scratch, human.body(f"tibia_{s}"))
-    finally:
-        m.opt.disableflags = saved
     proj = lambda J: np.einsum("tnv,tkiv->tkin", P, J)  # noqa: E731
     return HumanTrack(
         time=np.asarray(time, float), qpos=qpos, qvel=qvel, qacc=qacc, P=P,
