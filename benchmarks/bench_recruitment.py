@@ -80,6 +80,22 @@ def bench_dynamic(T=671, batch=4):
           (scales,) + args)
     bench("dynamic grad one cycle", jax.grad(lambda *a: jnp.sum(one(*a) ** 2)), args)
     print(f"dynamic / static warm time ratio: {t_dyn / t_static:.1f}")
+    moco_ratio(t_dyn)
+
+
+def moco_ratio(t_dyn):
+    """MocoInverse's wall time on subject 19's cycle (the solve stored under tests/data by
+    experiments/moco_inverse_reference.py, run on this kind of machine) over the dynamic
+    recruitment's warm time; a solve in this run if opensim is importable is 40+ minutes, so the
+    stored one is used."""
+    import json
+    from pathlib import Path
+    for path in sorted((Path(__file__).resolve().parents[1] / "tests" / "data").glob("moco_inverse_subject19_*.json")):
+        ref = json.loads(path.read_text())
+        wall = ref["solve"]["wall_s"]
+        print(f"MocoInverse ({ref['tendon']} tendons, {ref['n_muscles']} muscles, mesh "
+              f"{ref['solve']['mesh_interval_s']} s; stored solve) {wall:.0f} s: "
+              f"{wall / t_dyn:.0f}x exojax's dynamic recruitment warm")
 
 
 if __name__ == "__main__":

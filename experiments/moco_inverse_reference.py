@@ -4,12 +4,13 @@ muscle recruitment. Not a project dependency: run it with OpenSim from its own v
     python3 -m venv /tmp/osim-venv && /tmp/osim-venv/bin/pip install opensim==4.6 numpy scipy
     nice /tmp/osim-venv/bin/python experiments/moco_inverse_reference.py solve --tendon rigid
     /tmp/osim-venv/bin/python experiments/moco_inverse_reference.py analyze --tendon rigid
+    .venv/bin/python experiments/moco_inverse_reference.py compare --tendon rigid   # exojax's venv
 
 `solve` writes the MocoInverse solution (.sto) and its wall time to --work; `analyze` reads it back
 and writes a small JSON (activations of the reported muscles, saturation count, reserves per
 coordinate, axial knee joint reaction force in the tibia frame, solve time) to
 tests/data/moco_inverse_subject19_<tendon>.json, which the tests compare against without
-re-solving. Model: the subject's own final.osim (92 Thelen muscles) with DeGrooteFregly2016
+re-solving; `compare` runs exojax's recruitments on the same cycle against it. Model: the subject's own final.osim (92 Thelen muscles) with DeGrooteFregly2016
 muscles, passive fibre forces off, active force-length width x1.5, reserves of optimal force 1 Nm
 on every coordinate (as in OpenSim's exampleMocoInverse), measured GRF as external loads,
 kinematics low-passed at 12 Hz (exojax's default cutoff), 0.02 s mesh.
@@ -130,10 +131,10 @@ def analyze(args):
     joint = "knee_l"
     tab = osim.analyzeMocoTrajectorySpatialVec(model, traj, [f".*{joint}\\|reaction_on_child"])
     rot = osim.analyzeMocoTrajectoryRotation(model, traj, [".*tibia_l\\|rotation"])
-    F = np.array([[tab.getDependentColumnAtIndex(0)[i].get(1).get(k) for k in range(3)]
-                  for i in range(tab.getNumRows())])
-    R = [rot.getDependentColumnAtIndex(0)[i] for i in range(rot.getNumRows())]
-    axial = np.array([sum(F[i, k] * R[i].get(k, 1) for k in range(3)) for i in range(len(R))])
+    flat_f, flat_r = tab.flatten(), rot.flatten()     # kept alive: getMatrix() is a view into them
+    F = flat_f.getMatrix().to_numpy()[:, 3:]                 # SpatialVec: (moment, force)
+    R = flat_r.getMatrix().to_numpy().reshape(-1, 3, 3)      # row-major rotation matrices
+    axial = np.einsum("ti,ti->t", F, R[:, :, 1])                    # along the tibia's y axis
     bw = model.getTotalMass(model.getWorkingState()) * 9.81
     out = {
         "source": "experiments/moco_inverse_reference.py (OpenSim " + osim.__version__ + ")",
@@ -151,14 +152,65 @@ def analyze(args):
     print(json.dumps({k: out[k] for k in ("saturated_099", "reserve_peak_nm", "knee_axial_peak_bw")}))
 
 
+def compare(args):
+    """exojax's recruitments on the same cycle against the stored reference (project venv)."""
+    import warnings
+
+    import exojax  # noqa: F401
+    from exojax.human.loads import human_loads
+    from exojax.human.subject import cycle_part, prepare
+    from exojax.muscles.recruitment import muscle_recruitment
+    from exojax.muscles.reserves import reserve_peaks
+    from exojax.studies.metrics import PAPER_MUSCLES
+    from exojax.studies.objectives import muscle_columns
+    from exojax.studies.study import knee_jrf
+    ref = json.loads((ROOT / "tests" / "data" / f"moco_inverse_subject19_{args.tendon}.json").read_text())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sub = prepare(DATA / "IK" / "run400_ik.mot", DATA / "ID" / "run400_grf.mot", None,
+                      DATA / "Models" / "final.osim")
+    grf, tau = cycle_part(sub, human_loads(sub))
+    t_ref = np.asarray(ref["time"])
+    rows = {"MocoInverse": {"saturated": ref["saturated_099"], "of": ref["n_muscles"],
+                            "max_reserve_nm": max(ref["reserve_peak_nm"].values()),
+                            "knee_bw": ref["knee_axial_peak_bw"], "reserve_peak_nm": ref["reserve_peak_nm"],
+                            "peak_activation": {g: max(v) for g, v in ref["activation"].items()}}}
+    for label, method, w in (("static", "static", 100.0), ("dynamic", "dynamic", 100.0),
+                             ("dynamic w=1", "dynamic", 1.0)):
+        so = muscle_recruitment(sub, tau, method=method, reserve_weight=w)
+        walls = []
+        for _ in range(3):    # warm
+            t0 = time.perf_counter()
+            a = np.asarray(muscle_recruitment(sub, tau, method=method, reserve_weight=w).activation)
+            walls.append(time.perf_counter() - t0)
+        wall = min(walls)
+        knee = -float(np.min(knee_jrf(sub, {"recruitment": so, "grf": grf, "exo": None}, "l"))) / sub.body_weight
+        corr, peak = {}, {}
+        for g in ref["activation"]:
+            cols = muscle_columns(sub.human, [g if g in PAPER_MUSCLES else f"{g}_l"]).popitem()[1]
+            ours = np.interp(t_ref, sub.cycle_time, a[:, cols].max(axis=1))
+            corr[g] = float(np.corrcoef(ours, ref["activation"][g])[0, 1])
+            peak[g] = float(ours.max())
+        rows[label] = {"saturated": int(np.sum(a.max(0) >= 0.99)), "of": a.shape[1],
+                       "max_reserve_nm": max(reserve_peaks(sub.human, sub.so_coords, so.residual).values()),
+                       "knee_bw": knee, "warm_s": wall, "moco_time_ratio": ref["solve"]["wall_s"] / wall,
+                       "reserve_peak_nm": reserve_peaks(sub.human, sub.so_coords, so.residual),
+                       "peak_activation": peak, "activation_r_vs_moco": corr}
+        print(label, json.dumps(rows[label]), flush=True)
+    print(json.dumps(rows["MocoInverse"]))
+    if args.out:
+        Path(args.out).write_text(json.dumps(rows, indent=1))
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("stage", choices=("solve", "analyze"))
+    p.add_argument("stage", choices=("solve", "analyze", "compare"))
     p.add_argument("--tendon", choices=("rigid", "compliant"), default="rigid")
     p.add_argument("--mesh", type=float, default=0.02)
     p.add_argument("--work", default="/tmp/moco_subject19")
+    p.add_argument("--out", help="compare: JSON file for the comparison")
     args = p.parse_args()
-    solve(args) if args.stage == "solve" else analyze(args)
+    {"solve": solve, "analyze": analyze, "compare": compare}[args.stage](args)
 
 
 if __name__ == "__main__":

@@ -174,6 +174,7 @@ def test_out_below_a_file(tmp_path, capsys, no_compute):
     (["--mass", "abc"], "--mass"), (["--dt", "nan"], "--dt"), (["--dt", "0.5"], "--dt"),
     (["--cutoff", "-3"], "--cutoff"), (["--lead-in", "inf"], "--lead-in"), (["--bogus"], "--bogus"),
     (["--motion", "/nonexistent/m.mot"], "file not found"), (["--design", "."], "is a directory"),
+    (["--reserve-weight", "0"], "--reserve-weight: reserve weight must be positive"),
 ])
 def test_bad_arguments(tmp_path, capsys, no_compute, args, words):
     assert words in _run(capsys, tmp_path, *args)

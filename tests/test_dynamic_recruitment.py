@@ -275,6 +275,80 @@ def test_subject19_dynamic_improves_on_static(subject19):
     assert sat_d < sat_s and knee_d <= 1.05 * knee_s, (sat_s, sat_d, knee_s, knee_d)
 
 
+@needs_shared
+@pytest.mark.shared
+def test_subject19_what_any_recruitment_can_reach(subject19):
+    """LP bounds on every frame (exojax.muscles.bounds): with rigid tendons no recruitment keeps
+    the reserves within 32 Nm (issue 7's target is out of static optimization's reach); with the
+    compliant capacity one exists that saturates no muscle (a <= 0.99) and keeps the knee below
+    13 BW, so the remaining gaps are the cost function's. Each solved recruitment's largest
+    reserve is at least its capacity's bound (a check of the LP)."""
+    from exojax.muscles import bounds
+    from exojax.muscles.recruitment import recruitment_capacity
+    sub, grf, tau, out = subject19
+    tau = np.asarray(tau)
+    tr, idx, cyc = sub.track, sub.so_coords, sub.cycle
+    R, T = tr.moment_arm[cyc][:, idx], np.arange(len(tr.time))[cyc]
+    for method, amax, within in (("static", 1.0, False), ("dynamic", 0.99, True)):
+        fmax, fp = recruitment_capacity(sub, tau, method)
+        for m, c in zip(*leg_groups(sub)):
+            c = c[c < len(idx)]
+            floor = bounds.min_max_reserve(R[:, c][:, :, m], fmax[:, m], fp[:, m], tau[:, idx][:, c], 1.0)
+            assert np.abs(np.asarray(out[method].residual)[:, c]).max() >= floor - 1e-6
+            worst = bounds.min_max_reserve(R[:, c][:, :, m], fmax[:, m], fp[:, m], tau[:, idx][:, c], amax)
+            if within:
+                assert worst <= 32.0, (method, worst)
+        if not within:
+            assert worst > 32.0, (method, worst)      # the left leg (45-46 Nm right, 67 left)
+    knee = bounds.knee_floor(R, fmax, fp, tau[:, idx], tr.shank_inertial[T, 1], tr.shank_muscle_dir[T, 1],
+                             tr.xmat[T, sub.human.body("tibia_l")], np.asarray(grf.force)[:, 1], 32.0, 0.99)
+    assert knee / sub.body_weight <= 13.0
+
+
+@needs_shared
+@pytest.mark.shared
+def test_subject19_reserves_below_moco_inverse(subject19):
+    """The dynamic recruitment's largest reserve is below MocoInverse's (rigid tendons, the
+    subject's own 92-muscle model, reserves of optimal force 1 Nm) on the same cycle, from the
+    solution stored by experiments/moco_inverse_reference.py."""
+    import json
+    from pathlib import Path
+
+    from exojax.muscles.reserves import reserve_peaks
+    ref = json.loads((Path(__file__).parent / "data" / "moco_inverse_subject19_rigid.json").read_text())
+    sub, _, _, out = subject19
+    np.testing.assert_allclose(ref["cycle_s"], sub.motion.cycle, atol=1e-3)
+    ours = reserve_peaks(sub.human, sub.so_coords, out["dynamic"].residual)
+    assert max(ours.values()) < max(ref["reserve_peak_nm"].values()), (ours, ref["reserve_peak_nm"])
+
+
+@pytest.fixture(scope="module")
+def subject19_low_w(subject19):
+    from exojax.muscles.recruitment import muscle_recruitment
+    sub, grf, tau, _ = subject19
+    return _summary(sub, grf, muscle_recruitment(sub, tau, method="dynamic", reserve_weight=LOW_W))
+
+
+LOW_W = 0.3
+
+
+@needs_shared
+@pytest.mark.shared
+def test_subject19_low_reserve_weight_meets_saturation_and_reserves(subject19_low_w):
+    """--reserve-weight 0.3 (reserves cheaper than Moco's 1 Nm convention): at most 19 muscles
+    saturate and the largest reserve stays within 32 Nm (issue 7; README, Muscle recruitment)."""
+    sat, res, _ = subject19_low_w
+    assert sat <= 19 and res <= 32.0, (sat, res)
+
+
+@needs_shared
+@pytest.mark.shared
+@pytest.mark.xfail(strict=True, reason="the sum a^2 cost keeps the knee above 13 BW at every reserve weight "
+                                      "(17.6-17.9 BW over w = 0.03-100), against an LP floor of 8.5 BW")
+def test_subject19_low_reserve_weight_knee(subject19_low_w):
+    assert subject19_low_w[2] <= 13.0
+
+
 def test_bad_recruitment_method_is_one_line(capsys, tmp_path):
     from exojax.cli import main
     code = main(["run", "--recruitment", "dynamc", "--out", str(tmp_path / "out")])

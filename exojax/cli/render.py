@@ -30,9 +30,8 @@ def add_arguments(r):
 def _check(args):
     if args.case not in CASES:
         raise InputError("--case", f"unknown case '{args.case}' (choose from {', '.join(CASES)})")
-    from exojax.muscles.recruitment import METHODS
-    if args.recruitment not in METHODS:
-        raise InputError("--recruitment", f"unknown method '{args.recruitment}' (choose from {', '.join(METHODS)})")
+    from exojax.muscles.recruitment import check_method
+    check_method(args.recruitment)
     if not 6 <= args.snapshots <= 10:
         raise InputError("--snapshots", f"must be 6-10 instants, got {args.snapshots}")
     if not 0.01 <= args.speed <= 4:

@@ -20,6 +20,9 @@ def add_arguments(r):
     r.add_argument("--recruitment", default="static",
                    help="muscle recruitment: static (the paper's static optimization, rigid tendons) or "
                         "dynamic (activation dynamics over the cycle, compliant tendons)")
+    r.add_argument("--reserve-weight", type=finite, default=100.0,
+                   help="w of the recruitment cost sum a^2 + w |reserve torque (Nm)|^2: the paper's 100; "
+                        "1 is Moco's reserves of optimal force 1 Nm; lower w lets fewer muscles saturate")
 
 
 def main(args):
@@ -40,9 +43,10 @@ def main(args):
         raise InputError("--use-measured-grf", "needs --grf with measured ground reaction forces")
     if args.use_measured_grf and any(c != "noexo" for c in cases):
         raise InputError("--use-measured-grf", "measured GRF only applies to the noexo case")
-    from exojax.muscles.recruitment import METHODS
-    if args.recruitment not in METHODS:
-        raise InputError("--recruitment", f"unknown method '{args.recruitment}' (choose from {', '.join(METHODS)})")
+    from exojax.muscles.recruitment import check_method
+    check_method(args.recruitment)
+    if not args.reserve_weight > 0:
+        raise InputError("--reserve-weight", f"reserve weight must be positive, got {args.reserve_weight}")
     if not args.lead_in >= 0:
         raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
     design = load_design(args.design)
@@ -51,7 +55,8 @@ def main(args):
     subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt,
                       lead_in=args.lead_in if exo_cases else 0.0)
     from exojax.studies.study import Study
-    study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf, args.recruitment)
+    study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf, args.recruitment,
+                  args.reserve_weight)
     source = str(args.design) if args.design else None
     threads = study.prefetch(cases, design, source)
     results = {}
@@ -68,7 +73,7 @@ def main(args):
                    "lead_in_s": subject.n_lead * args.dt, "dt_s": args.dt, "cutoff_hz": args.cutoff,
                    "grf": "measured" if args.use_measured_grf else "predicted"},
         "design": str(args.design) if args.design else "paper defaults",
-        "static_optimization": {"weight": 100.0, "force_velocity": not args.no_force_velocity,
+        "static_optimization": {"weight": args.reserve_weight, "force_velocity": not args.no_force_velocity,
                                 "method": args.recruitment,
                                 "coordinates": [subject.human.coords[i - 6] for i in subject.so_coords]},
         "cases": {c: report.case_summary(subject, r) for c, r in results.items()},

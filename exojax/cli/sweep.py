@@ -57,9 +57,8 @@ def main(args):
         raise InputError("--controller", "a controller is given twice")
     if args.chunk is not None and args.chunk <= 0:
         raise InputError("--chunk", f"chunk size must be positive, got {args.chunk}")
-    from exojax.muscles.recruitment import METHODS
-    if args.recruitment not in METHODS:
-        raise InputError("--recruitment", f"unknown method '{args.recruitment}' (choose from {', '.join(METHODS)})")
+    from exojax.muscles.recruitment import check_method
+    check_method(args.recruitment)
     if not args.lead_in >= 0:
         raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
     base, overrides = _base_design(args.design)

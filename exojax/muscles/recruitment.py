@@ -86,16 +86,21 @@ def dynamic_recruitment(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, 
     """Dynamic recruitment (see the module docstring) on arrays: tau (T, J), R (T, J, M),
     fiso (T, M) rigid-tendon F0 FL, fp (T, M) rigid-tendon passive force, l_mt / v_mt (T, M)
     muscle-tendon length and velocity; compliant (M,) bool or None for rigid tendons."""
-    def solve(t, r, fm, p):
-        return recruit_dynamic(t, r, fm, p, mesh, w, iters)
+    fmax, fp = dynamic_capacity(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, compliant,
+                                force_velocity, w, iters)
+    return _grouped(groups, tau, R, fmax, fp, lambda t, r, fm, p: recruit_dynamic(t, r, fm, p, mesh, w, iters))
 
+
+def dynamic_capacity(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, compliant=None,
+                     force_velocity=True, w=100.0, iters=30):
+    """(fmax, fp) (T, M): the active capacity and passive force the dynamic recruitment's final
+    solve uses (compliant: from the tendon forces of a first solve with the isometric capacity)."""
     if compliant is None:
         fmax = capacity(params, *fibre_state(params, l_mt, v_mt), force_velocity)[0] if force_velocity else fiso
-        return _grouped(groups, tau, R, fmax, fp, solve)
-    first = _grouped(groups, tau, R, fiso, fp, solve)
+        return fmax, fp
+    first = _grouped(groups, tau, R, fiso, fp, lambda t, r, fm, p: recruit_dynamic(t, r, fm, p, mesh, w, iters))
     l_m, v_m = fibre_state(params, l_mt, v_mt, first.force, dt, compliant)
-    fmax, fpc = capacity(params, l_m, v_m, force_velocity)
-    return _grouped(groups, tau, R, fmax, fpc, solve)
+    return capacity(params, l_m, v_m, force_velocity)
 
 
 def static_recruitment(tau, R, fmax, fp, groups, w=100.0, iters=30, chunk=None):
@@ -107,10 +112,36 @@ def static_recruitment(tau, R, fmax, fp, groups, w=100.0, iters=30, chunk=None):
 
 _static_jit = stored_jit(static_recruitment, "static_recruitment", static_argnames=("iters", "chunk"))
 _dynamic_jit = stored_jit(dynamic_recruitment, "dynamic_recruitment", static_argnames=("force_velocity", "iters"))
+_capacity_jit = jax.jit(dynamic_capacity, static_argnames=("force_velocity", "iters"))
+
+
+def check_method(method):
+    """InputError (named --recruitment) unless method is one of METHODS."""
+    if method not in METHODS:
+        raise InputError("--recruitment", f"unknown method '{method}' (choose from {', '.join(METHODS)})")
+
+
+def _arrays(subject, cyc, method, tendon, mesh, force_velocity):
+    """The recruitment's per-frame inputs from the HumanTrack (validated method and tendon)."""
+    check_method(method)
+    tr, idx = subject.track, subject.so_coords
+    R, fp = jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(tr.fpassive[cyc])
+    if method == "static":
+        return dict(R=R, fmax=jnp.asarray((tr.fmax if force_velocity else tr.fmax_isometric)[cyc]), fp=fp,
+                    groups=leg_groups(subject))
+    if tendon not in TENDONS:
+        raise InputError("--tendon", f"unknown tendon model '{tendon}' (choose from {', '.join(TENDONS)})")
+    params = muscle_params(subject.human.model)
+    dt = float(tr.time[1] - tr.time[0])
+    compliant = compliant_muscles(params) if tendon == "compliant" and force_velocity else None
+    return dict(R=R, fiso=jnp.asarray(tr.fmax_isometric[cyc]), fp=fp, l_mt=jnp.asarray(tr.muscle_length[cyc]),
+                v_mt=jnp.asarray(tr.muscle_velocity[cyc]), params=params, groups=leg_groups(subject),
+                mesh=make_mesh(len(tr.time[cyc]), dt, mesh), dt=dt, compliant=compliant,
+                force_velocity=force_velocity)
 
 
 def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="static",
-                       tendon="compliant", mesh=MESH, chunk=None):
+                       tendon="compliant", mesh=MESH, chunk=None, reserve_weight=100.0):
     """Recruitment over the moving leg coordinates (both legs, all 80 muscles), on the reported
     cycle (or the track ``frames`` slice); tau has one row per frame.
 
@@ -120,22 +151,22 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     muscle-tendon velocity is attributed to the fibres, which understates the force of
     long-tendon muscles (soleus, gastrocnemii) in running push-off. chunk (static): frames
     solved at a time, for a large outer vmap over designs (exojax sweep); results are the same.
+    reserve_weight: w of the cost sum a^2 + w |C|^2 (C in Nm; the paper's 100; Moco's reserves
+    of optimal force 1 Nm correspond to w = 1).
     """
-    if method not in METHODS:
-        raise InputError("--recruitment", f"unknown method '{method}' (choose from {', '.join(METHODS)})")
-    tr, idx = subject.track, subject.so_coords
-    cyc = subject.cycle if frames is None else frames
+    x = _arrays(subject, subject.cycle if frames is None else frames, method, tendon, mesh, force_velocity)
+    tau, w = tau[:, subject.so_coords], jnp.asarray(reserve_weight, dtype=float)
     if method == "static":
-        fmax = tr.fmax if force_velocity else tr.fmax_isometric
-        return _static_jit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(fmax[cyc]),
-                           jnp.asarray(tr.fpassive[cyc]), leg_groups(subject), chunk=chunk)
-    if tendon not in TENDONS:
-        raise InputError("--tendon", f"unknown tendon model '{tendon}' (choose from {', '.join(TENDONS)})")
-    params = muscle_params(subject.human.model)
-    dt = float(tr.time[1] - tr.time[0])
-    T = len(tr.time[cyc])
-    compliant = compliant_muscles(params) if tendon == "compliant" and force_velocity else None
-    return _dynamic_jit(tau[:, idx], jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(tr.fmax_isometric[cyc]),
-                        jnp.asarray(tr.fpassive[cyc]), jnp.asarray(tr.muscle_length[cyc]),
-                        jnp.asarray(tr.muscle_velocity[cyc]), params, leg_groups(subject),
-                        make_mesh(T, dt, mesh), dt, compliant, force_velocity)
+        return _static_jit(tau, x["R"], x["fmax"], x["fp"], x["groups"], w, chunk=chunk)
+    return _dynamic_jit(tau, **x, w=w)
+
+
+def recruitment_capacity(subject, tau, method="static", tendon="compliant", mesh=MESH, reserve_weight=100.0,
+                         force_velocity=True):
+    """(fmax, fp) (T, M) on the reported cycle: the active capacity and passive force the
+    recruitment's (final) solve uses, e.g. for exojax.muscles.bounds."""
+    x = _arrays(subject, subject.cycle, method, tendon, mesh, force_velocity)
+    if method == "static":
+        return np.asarray(x["fmax"]), np.asarray(x["fp"])
+    fmax, fp = _capacity_jit(jnp.asarray(tau)[:, subject.so_coords], **x, w=reserve_weight)
+    return np.asarray(fmax), np.asarray(fp)

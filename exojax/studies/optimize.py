@@ -56,9 +56,8 @@ def check_settings(s, human_muscles=None):
         raise InputError("--controller", f"unknown controller '{s.controller}' (choose from {', '.join(CONTROLLERS)})")
     if s.objective not in OBJECTIVES:
         raise InputError("--objective", f"unknown objective '{s.objective}' (choose from {', '.join(OBJECTIVES)})")
-    from exojax.muscles.recruitment import METHODS
-    if s.recruitment not in METHODS:
-        raise InputError("--recruitment", f"unknown method '{s.recruitment}' (choose from {', '.join(METHODS)})")
+    from exojax.muscles.recruitment import check_method
+    check_method(s.recruitment)
     if not (isinstance(s.steps, int) and s.steps > 0):
         raise InputError("--steps", f"number of steps must be a positive integer, got {s.steps}")
     if not (np.isfinite(s.lr) and s.lr > 0):

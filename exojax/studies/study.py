@@ -26,12 +26,14 @@ TRANSIENT_WARN = 1e-3   # start-up transient left at the reported cycle's start 
 class Study:
     """Everything shared by the cases of one subject: inputs, compiled simulators."""
 
-    def __init__(self, subject, dt, force_velocity=True, use_measured=False, recruitment="static"):
+    def __init__(self, subject, dt, force_velocity=True, use_measured=False, recruitment="static",
+                 reserve_weight=100.0):
         from exojax._mjx import mjx
         from exojax.exo.model import exo_mjmodel
         self.subject, self.dt = subject, dt
         self.force_velocity, self.use_measured = force_velocity, use_measured
         self.recruitment = recruitment   # muscle recruitment method: 'static' | 'dynamic'
+        self.reserve_weight = reserve_weight   # w of the recruitment cost sum a^2 + w |C|^2
         self.static = make_static(subject, mjx.put_model(exo_mjmodel()))
         self.inputs = make_inputs(subject)
         self._sim = {}
@@ -89,7 +91,8 @@ class Study:
             exo = cycle_part(sub, out)
             grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
             tau = exo.tau
-        so = muscle_recruitment(sub, tau, self.force_velocity, method=self.recruitment)
+        so = muscle_recruitment(sub, tau, self.force_velocity, method=self.recruitment,
+                                reserve_weight=self.reserve_weight)
         check_simulation(case, sub.cycle_time, {"joint torque": tau, "GRF": grf.force,
                                                 "muscle activation": so.activation}, blame)
         result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
@@ -128,7 +131,7 @@ def knee_jrf(subject, result, side):
     return axial(F, jnp.asarray(tr.xmat[cyc, tibia]))
 
 
-def run_noexo(subject, use_measured=False, force_velocity=True, recruitment="static"):
+def run_noexo(subject, use_measured=False, force_velocity=True, recruitment="static", reserve_weight=100.0):
     grf, tau = cycle_part(subject, human_loads(subject, use_measured=use_measured))
-    so = muscle_recruitment(subject, tau, force_velocity, method=recruitment)
+    so = muscle_recruitment(subject, tau, force_velocity, method=recruitment, reserve_weight=reserve_weight)
     return {"grf": grf, "tau": tau, "recruitment": so}

@@ -144,7 +144,8 @@ def case_result(study, controller, design):
     sub = study.subject
     exo = cycle_part(sub, study.simulator(controller)(design, study.inputs))
     grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
-    so = muscle_recruitment(sub, exo.tau, study.force_velocity, method=study.recruitment, chunk=RECRUIT_CHUNK)
+    so = muscle_recruitment(sub, exo.tau, study.force_velocity, method=study.recruitment, chunk=RECRUIT_CHUNK,
+                            reserve_weight=study.reserve_weight)
     r = {"grf": grf, "tau": exo.tau, "recruitment": so, "exo": exo}
     r["knee_jrf"] = knee_jrf(sub, r, "l")
     return r

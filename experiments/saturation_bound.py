@@ -1,0 +1,81 @@
+"""What any recruitment can reach on subject 19 (no exo): issue 7's targets against LP bounds.
+
+For the rigid-tendon capacity (static optimization's) and the compliant-tendon capacity of the
+dynamic recruitment, per leg (exojax.muscles.bounds):
+- the least largest reserve torque of any recruitment with a <= 1, and with a <= 0.99 (if that is
+  within the reserve target, some recruitment meets it with no muscle saturated);
+- the least peak axial knee compression (left, body weights) with every |reserve| <= --reserve;
+then the dynamic recruitment itself over a range of reserve weights w: saturated muscles,
+largest reserve and peak knee compression, i.e. what the cost function leaves of those bounds.
+
+    .venv/bin/python experiments/saturation_bound.py [--dt 0.001] [--reserve 32] [--out bounds.json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import exojax  # noqa: F401  (x64)
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "hamner2013" / "subject19"
+WEIGHTS = (100.0, 10.0, 1.0, 0.3, 0.1)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--dt", type=float, default=0.001)
+    p.add_argument("--reserve", type=float, default=32.0)
+    p.add_argument("--out", type=Path, help="JSON file for the results")
+    args = p.parse_args()
+    from exojax.human.loads import human_loads
+    from exojax.human.subject import cycle_part, prepare
+    from exojax.muscles import bounds
+    from exojax.muscles.recruitment import leg_groups, muscle_recruitment, recruitment_capacity
+    from exojax.muscles.reserves import reserve_peaks
+    from exojax.studies.study import knee_jrf
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sub = prepare(DATA / "IK" / "run400_ik.mot", DATA / "ID" / "run400_grf.mot", None,
+                      DATA / "Models" / "final.osim", dt=args.dt)
+    grf, tau = cycle_part(sub, human_loads(sub))
+    tau = np.asarray(tau)
+    tr, idx, cyc = sub.track, sub.so_coords, sub.cycle
+    R, T = tr.moment_arm[cyc][:, idx], np.arange(len(tr.time))[cyc]
+    bw = sub.body_weight
+    out = {"dt_s": args.dt, "reserve_nm": args.reserve, "frames": len(T)}
+    for name, method in (("rigid", "static"), ("compliant", "dynamic")):
+        fmax, fp = recruitment_capacity(sub, tau, method)
+        t0 = time.perf_counter()
+        legs = {}
+        for side, m, c in zip("rl", *leg_groups(sub)):
+            c = c[c < len(idx)]
+            legs[side] = {str(amax): bounds.min_max_reserve(R[:, c][:, :, m], fmax[:, m], fp[:, m], tau[:, idx][:, c],
+                                                            amax) for amax in (1.0, 0.99)}
+        res = {"min_max_reserve_nm": legs}
+        if max(v["1.0"] for v in legs.values()) <= args.reserve:
+            res["knee_floor_bw"] = bounds.knee_floor(
+                R, fmax, fp, tau[:, idx], tr.shank_inertial[T, 1], tr.shank_muscle_dir[T, 1],
+                tr.xmat[T, sub.human.body("tibia_l")], np.asarray(grf.force)[:, 1], args.reserve) / bw
+        res["lp_s"] = time.perf_counter() - t0
+        print(name, res, flush=True)
+        out[name] = res
+    out["dynamic_by_reserve_weight"] = rows = {}
+    for w in WEIGHTS:
+        so = muscle_recruitment(sub, tau, method="dynamic", reserve_weight=w)
+        a = np.asarray(so.activation)
+        knee = -float(np.min(knee_jrf(sub, {"recruitment": so, "grf": grf, "exo": None}, "l"))) / bw
+        rows[str(w)] = {"saturated": int(np.sum(a.max(0) >= 0.99)),
+                        "max_reserve_nm": max(reserve_peaks(sub.human, idx, so.residual).values()),
+                        "knee_jrf_bw": knee}
+        print(f"w {w:g}:", rows[str(w)], flush=True)
+    if args.out:
+        args.out.write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
