@@ -1,7 +1,8 @@
 """What any recruitment can reach on subject 19 (no exo): issue 7's targets against LP bounds.
 
 For the rigid-tendon capacity (static optimization's) and the compliant-tendon capacity of the
-dynamic recruitment, per leg (exojax.muscles.bounds):
+dynamic recruitment (each frame free, and under its activation dynamics), per leg
+(exojax.muscles.bounds):
 - the least largest reserve torque of any recruitment with a <= 1, and with a <= 0.99 (if that is
   within the reserve target, some recruitment meets it with no muscle saturated);
 - the least peak axial knee compression (left, body weights) with every |reserve| <= --reserve;
@@ -35,7 +36,8 @@ def main():
     from exojax.human.loads import human_loads
     from exojax.human.subject import cycle_part, prepare
     from exojax.muscles import bounds
-    from exojax.muscles.recruitment import leg_groups, muscle_recruitment, recruitment_capacity
+    from exojax.muscles.activation_dynamics import make_mesh
+    from exojax.muscles.recruitment import MESH, leg_groups, muscle_recruitment, recruitment_capacity
     from exojax.muscles.reserves import reserve_peaks
     from exojax.studies.study import knee_jrf
     with warnings.catch_warnings():
@@ -48,19 +50,20 @@ def main():
     R, T = tr.moment_arm[cyc][:, idx], np.arange(len(tr.time))[cyc]
     bw = sub.body_weight
     out = {"dt_s": args.dt, "reserve_nm": args.reserve, "frames": len(T)}
-    for name, method in (("rigid", "static"), ("compliant", "dynamic")):
+    mesh = make_mesh(len(T), args.dt, MESH)
+    for name, method, msh in (("rigid", "static", None), ("compliant", "dynamic", None),
+                              ("compliant, activation dynamics", "dynamic", mesh)):
         fmax, fp = recruitment_capacity(sub, tau, method)
         t0 = time.perf_counter()
-        legs = {}
+        res = {"min_max_reserve_nm": {}}
         for side, m, c in zip("rl", *leg_groups(sub)):
             c = c[c < len(idx)]
-            legs[side] = {str(amax): bounds.min_max_reserve(R[:, c][:, :, m], fmax[:, m], fp[:, m], tau[:, idx][:, c],
-                                                            amax) for amax in (1.0, 0.99)}
-        res = {"min_max_reserve_nm": legs}
-        if max(v["1.0"] for v in legs.values()) <= args.reserve:
+            leg = (R[:, c][:, :, m], fmax[:, m], fp[:, m], tau[:, idx][:, c])
+            res["min_max_reserve_nm"][side] = {str(a): bounds.min_max_reserve(*leg, a, msh) for a in (1.0, 0.99)}
+        if max(v["1.0"] for v in res["min_max_reserve_nm"].values()) <= args.reserve:   # leg: the left
             res["knee_floor_bw"] = bounds.knee_floor(
-                R, fmax, fp, tau[:, idx], tr.shank_inertial[T, 1], tr.shank_muscle_dir[T, 1],
-                tr.xmat[T, sub.human.body("tibia_l")], np.asarray(grf.force)[:, 1], args.reserve) / bw
+                *leg, tr.shank_inertial[T, 1], tr.shank_muscle_dir[T, 1][:, m], tr.xmat[T, sub.human.body("tibia_l")],
+                np.asarray(grf.force)[:, 1], args.reserve, 1.0, msh) / bw
         res["lp_s"] = time.perf_counter() - t0
         print(name, res, flush=True)
         out[name] = res

@@ -275,34 +275,64 @@ def test_subject19_dynamic_improves_on_static(subject19):
     assert sat_d < sat_s and knee_d <= 1.05 * knee_s, (sat_s, sat_d, knee_s, knee_d)
 
 
+def test_bounds_analytic():
+    """One muscle, one coordinate: the least largest reserve is what the capacity leaves,
+    max(0, tau - r F amax); held activations under the dynamics reach a constant demand exactly;
+    the knee floor of a muscle pulling along the tibia is its least force."""
+    from exojax.muscles import bounds
+    R, fmax, fp = np.full((3, 1, 1), 0.05), np.full((3, 1), 800.0), np.zeros((3, 1))
+    tau = np.array([[50.0], [30.0], [-5.0]])
+    assert bounds.min_max_reserve(R, fmax, fp, tau, 1.0) == pytest.approx(10.0, abs=1e-9)
+    assert bounds.min_max_reserve(R, fmax, fp, tau, 0.5) == pytest.approx(30.0, abs=1e-9)
+    flat = np.full((6, 1), 20.0)
+    mesh = make_mesh(6, 0.01, 0.02)
+    assert bounds.min_max_reserve(np.full((6, 1, 1), 0.05), np.full((6, 1), 800.0), np.zeros((6, 1)), flat,
+                                  1.0, mesh) == pytest.approx(0.0, abs=1e-9)
+    # a step from 0 to full demand between two nodes 10 ms apart: a1 <= 0.4 + 0.6 a0 (implicit
+    # Euler, tau_act 15 ms) and max(40 a0, 40 (1 - a1)) is least at a0 = 0.375, a1 = 0.625
+    step = (np.full((2, 1, 1), 0.05), np.full((2, 1), 800.0), np.zeros((2, 1)), np.array([[0.0], [40.0]]))
+    assert bounds.min_max_reserve(*step) == pytest.approx(0.0, abs=1e-9)
+    assert bounds.min_max_reserve(*step, 1.0, make_mesh(2, 0.01, 0.01)) == pytest.approx(15.0, abs=1e-9)
+    # a = 0.5 needed, reserve 4 Nm allowed: a >= 0.4, 320 N along the tibia axis (compression)
+    y = np.eye(3)[None].repeat(3, 0)
+    knee = bounds.knee_floor(R[:1], fmax[:1], fp[:1], np.array([[20.0]]), np.zeros((1, 3)),
+                             np.array([[[0.0, 1.0, 0.0]]]), y[:1], np.zeros((1, 3)), 4.0)
+    assert knee == pytest.approx(320.0, abs=1e-6)
+
+
 @needs_shared
 @pytest.mark.shared
 def test_subject19_what_any_recruitment_can_reach(subject19):
     """LP bounds on every frame (exojax.muscles.bounds): with rigid tendons no recruitment keeps
     the reserves within 32 Nm (issue 7's target is out of static optimization's reach); with the
-    compliant capacity one exists that saturates no muscle (a <= 0.99) and keeps the knee below
-    13 BW, so the remaining gaps are the cost function's. Each solved recruitment's largest
-    reserve is at least its capacity's bound (a check of the LP)."""
+    compliant capacity and the dynamic recruitment's own activation-dynamics bounds, one exists
+    that saturates no muscle (a <= 0.99) with reserves within 32 Nm, and one with the left knee
+    below 13 BW, so the remaining gaps are the cost function's. Each solved recruitment's largest
+    reserve is at least the bound for its constraints (a check of the LPs)."""
     from exojax.muscles import bounds
-    from exojax.muscles.recruitment import recruitment_capacity
+    from exojax.muscles.recruitment import MESH, recruitment_capacity
     sub, grf, tau, out = subject19
     tau = np.asarray(tau)
     tr, idx, cyc = sub.track, sub.so_coords, sub.cycle
     R, T = tr.moment_arm[cyc][:, idx], np.arange(len(tr.time))[cyc]
-    for method, amax, within in (("static", 1.0, False), ("dynamic", 0.99, True)):
+    mesh = make_mesh(len(T), S19_DT, MESH)
+    for method, msh in (("static", None), ("dynamic", mesh)):
         fmax, fp = recruitment_capacity(sub, tau, method)
+        worst = []
         for m, c in zip(*leg_groups(sub)):
             c = c[c < len(idx)]
-            floor = bounds.min_max_reserve(R[:, c][:, :, m], fmax[:, m], fp[:, m], tau[:, idx][:, c], 1.0)
-            assert np.abs(np.asarray(out[method].residual)[:, c]).max() >= floor - 1e-6
-            worst = bounds.min_max_reserve(R[:, c][:, :, m], fmax[:, m], fp[:, m], tau[:, idx][:, c], amax)
-            if within:
-                assert worst <= 32.0, (method, worst)
-        if not within:
-            assert worst > 32.0, (method, worst)      # the left leg (45-46 Nm right, 67 left)
-    knee = bounds.knee_floor(R, fmax, fp, tau[:, idx], tr.shank_inertial[T, 1], tr.shank_muscle_dir[T, 1],
-                             tr.xmat[T, sub.human.body("tibia_l")], np.asarray(grf.force)[:, 1], 32.0, 0.99)
-    assert knee / sub.body_weight <= 13.0
+            leg = (R[:, c][:, :, m], fmax[:, m], fp[:, m], tau[:, idx][:, c])
+            floor = bounds.min_max_reserve(*leg, 1.0, msh)
+            assert np.abs(np.asarray(out[method].residual)[:, c]).max() >= floor - 1e-6, method
+            worst.append(bounds.min_max_reserve(*leg, 0.99, msh))
+        if method == "static":
+            assert max(worst) > 32.0, worst               # left leg: 67.7 Nm
+        else:
+            assert max(worst) <= 32.0, worst              # 20.1 / 26.5 Nm
+    # leg, m: the left leg's, with the dynamic recruitment's capacity
+    knee = bounds.knee_floor(*leg, tr.shank_inertial[T, 1], tr.shank_muscle_dir[T, 1][:, m],
+                             tr.xmat[T, sub.human.body("tibia_l")], np.asarray(grf.force)[:, 1], 32.0, 1.0, mesh)
+    assert knee / sub.body_weight <= 13.0                 # 9.1 BW
 
 
 @needs_shared
@@ -344,7 +374,7 @@ def test_subject19_low_reserve_weight_meets_saturation_and_reserves(subject19_lo
 @needs_shared
 @pytest.mark.shared
 @pytest.mark.xfail(strict=True, reason="the sum a^2 cost keeps the knee above 13 BW at every reserve weight "
-                                      "(17.6-17.9 BW over w = 0.03-100), against an LP floor of 8.5 BW")
+                                      "(17.6-17.9 BW over w = 0.03-100), against an LP floor of 9.1 BW")
 def test_subject19_low_reserve_weight_knee(subject19_low_w):
     assert subject19_low_w[2] <= 13.0
 
