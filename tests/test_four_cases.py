@@ -161,3 +161,21 @@ def test_time_step_convergence_passive(default_cases):
     assert len(a) > 30
     for k in a:
         assert abs(a[k] - b[k]) <= 0.02 * abs(b[k]) + 1e-9, (k, a[k], b[k])
+
+
+@pytest.mark.parametrize("motion", ["default", pytest.param("subject19", marks=[needs_shared, pytest.mark.shared])])
+def test_activation_dynamics_hold_in_every_case(motion, request):
+    """The dynamic recruitment of each case's joint torques (no exo, passive, MIC, MAC) keeps
+    every frame's rise and fall within the activation-dynamics bounds (issue 7)."""
+    import numpy as np
+
+    from exojax.exo.design import default_design
+    from exojax.muscles.activation_dynamics import violation
+    from exojax.muscles.recruitment import muscle_recruitment
+    sub, _, study = request.getfixturevalue(f"{motion}_cases")
+    for case in ("noexo", "passive", "mic", "mac"):
+        tau = study.run(case, default_design())["tau"]
+        a = np.asarray(muscle_recruitment(sub, tau, method="dynamic").activation)
+        rise, fall = violation(a, study.dt)
+        assert max(rise.max(), fall.max()) < 1e-12, case
+        assert a.min() >= 0.0 and a.max() <= 1.0
