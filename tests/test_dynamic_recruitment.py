@@ -257,8 +257,9 @@ def test_subject19_static_per_leg_equals_whole_problem(subject19):
 
 @needs_shared
 @pytest.mark.shared
-@pytest.mark.xfail(strict=True, reason="issue 7 targets not reached: >19 muscles touch a >= 0.99 and the knee "
-                                      "JRF stays above 13 BW with MyoLeg's muscles (see README, Muscle recruitment)")
+@pytest.mark.xfail(strict=True, reason="issue 7 targets not reached with w = 100: >19 muscles touch a >= 0.99 "
+                                      "and the sum a^2 cost keeps the knee JRF above 13 BW (LP floor 9.1 BW; "
+                                      "README, Muscle recruitment)")
 def test_subject19_saturation_and_knee_targets(subject19):
     sub, grf, _, out = subject19
     sat, _, knee = _summary(sub, grf, out["dynamic"])
