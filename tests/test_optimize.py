@@ -267,7 +267,7 @@ def subject19_mac(tmp_path_factory):
 @pytest.mark.shared
 @needs_shared
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "expected from the default cycle (not measured in this session): MAC's femur strap peak is 834 N "
-    "on subject 19 with the paper's design, above the 600 N comfort limit, and lowering it costs assist"))
+    "measured with 25 steps (experiments/optimize_design.py, README): mean true peak 0.511 -> 0.497 "
+    "(-2.6 %), femur strap 846 -> 745 N, still above the 600 N comfort limit; lowering it costs assist"))
 def test_subject19_written_design_lowers_mac_peaks(subject19_mac):
     _accept(*subject19_mac)
