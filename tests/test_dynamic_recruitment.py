@@ -413,8 +413,9 @@ def test_design_gradient_through_dynamic_recruitment(tendon):
         d = jax.tree_util.tree_map(lambda x: x, base)
         d["strap"]["femur"]["k"] = d["strap"]["femur"]["k"] * jnp.exp(log_k)
         return f(d)[0]
-    g = float(jax.jit(jax.grad(loss))(0.0))
-    fj = jax.jit(loss)
+    vg = jax.jit(jax.value_and_grad(loss))     # one compile for the derivative and the differences
+    g = float(vg(0.0)[1])
+    fj = lambda x: vg(x)[0]  # noqa: E731
     # the solver leaves ~1e-8 of noise in f: central differences drift below h ~ 3e-5, while at
     # h = 3e-4 (rigid) they agree with the analytic derivative to 3e-5 relative
     h = 3e-4

@@ -34,13 +34,14 @@ def problem():
     vg = jax.jit(jax.value_and_grad(loss, has_aux=True))
     fj = jax.jit(lambda z, ref, limits: loss(z, ref, limits)[0])
     off = as_numbers(Limits(None, None, None, None))     # every limit off (inf)
-    (_, aux), _ = vg(z0, jnp.full(6, jnp.inf), off)
+    no_ref = np.full(6, np.inf)     # numpy, as in the tests (jnp.full is weakly typed: a second compile)
+    (_, aux), _ = vg(z0, no_ref, off)
     aux = jax.tree_util.tree_map(np.asarray, aux)
     # active: every limit below the start design's peaks, every muscle above its reference
     on = Limits(0.8 * float(aux["peak_strap"][[0, 2]].max()), 0.8 * float(aux["peak_strap"][[1, 3]].max()),
                 0.8 * float(aux["peak_actuator"].max()), 0.01)
     ref = np.asarray(aux["smooth_peak"]) - 0.03
-    return space, z0, vg, fj, {"inactive": (np.full(6, np.inf), off), "active": (ref, on)}
+    return space, z0, vg, fj, {"inactive": (no_ref, off), "active": (ref, on)}
 
 
 @pytest.mark.parametrize("penalties", ["inactive", "active"])
