@@ -175,6 +175,7 @@ def test_out_below_a_file(tmp_path, capsys, no_compute):
     (["--cutoff", "-3"], "--cutoff"), (["--lead-in", "inf"], "--lead-in"), (["--bogus"], "--bogus"),
     (["--motion", "/nonexistent/m.mot"], "file not found"), (["--design", "."], "is a directory"),
     (["--reserve-weight", "0"], "--reserve-weight: reserve weight must be positive"),
+    (["--knee-weight", "-1"], "--knee-weight: knee weight must be >= 0"),
 ])
 def test_bad_arguments(tmp_path, capsys, no_compute, args, words):
     assert words in _run(capsys, tmp_path, *args)

@@ -80,9 +80,9 @@ def test_default_motion_four_cases(tmp_path):
         assert (out / png).stat().st_size > 10_000
 
 
-def test_reserve_weight_reaches_the_recruitment(tmp_path):
-    """`--recruitment dynamic --reserve-weight 1`: summary.json records them, and the written
-    activations are the library's at w = 1 (not at the default 100) on the same subject."""
+def test_reserve_and_knee_weights_reach_the_recruitment(tmp_path):
+    """`--recruitment dynamic --reserve-weight 1 --knee-weight 10`: summary.json records them, and
+    the written activations are the library's at w = 1 with the knee term (not the default cost)."""
     import warnings
 
     import numpy as np
@@ -91,15 +91,17 @@ def test_reserve_weight_reaches_the_recruitment(tmp_path):
     from exojax.muscles.recruitment import muscle_recruitment
     out = tmp_path / "res"
     assert main(["run", "--case", "noexo", "--dt", "0.004", "--recruitment", "dynamic", "--reserve-weight", "1",
-                 "--out", str(out)]) == 0
+                 "--knee-weight", "10", "--out", str(out)]) == 0
     so = json.loads((out / "summary.json").read_text())["static_optimization"]
-    assert so["method"] == "dynamic" and so["weight"] == 1.0
+    assert so["method"] == "dynamic" and so["weight"] == 1.0 and so["knee_weight"] == 10.0
     written = read_table(out / "noexo_activations.sto")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sub = prepare(dt=0.004)
-    _, tau = cycle_part(sub, human_loads(sub))
-    a = {w: np.asarray(muscle_recruitment(sub, tau, method="dynamic", reserve_weight=w).activation) for w in (1.0, 100.0)}
+    grf, tau = cycle_part(sub, human_loads(sub))
+    a = {(w, k): np.asarray(muscle_recruitment(sub, tau, method="dynamic", reserve_weight=w, knee_weight=k,
+                                               shank_external=grf.force).activation)
+         for w, k in ((1.0, 10.0), (100.0, 0.0))}
     cols = [written.columns.index(m) for m in sub.human.muscles]
-    np.testing.assert_allclose(written.data[:, cols], a[1.0], atol=1e-6)
-    assert np.abs(a[1.0] - a[100.0]).max() > 0.05
+    np.testing.assert_allclose(written.data[:, cols], a[1.0, 10.0], atol=1e-6)
+    assert np.abs(a[1.0, 10.0] - a[100.0, 0.0]).max() > 0.05

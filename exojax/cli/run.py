@@ -23,6 +23,9 @@ def add_arguments(r):
     r.add_argument("--reserve-weight", type=finite, default=100.0,
                    help="w of the recruitment cost sum a^2 + w |reserve torque (Nm)|^2: the paper's 100; "
                         "1 is Moco's reserves of optimal force 1 Nm; lower w lets fewer muscles saturate")
+    r.add_argument("--knee-weight", type=finite, default=0.0,
+                   help="adds this x (axial knee joint reaction force / body weight)^2 per knee to the "
+                        "recruitment cost, as Moco's MocoJointReactionGoal (default 0: the paper's cost)")
 
 
 def main(args):
@@ -47,6 +50,8 @@ def main(args):
     check_method(args.recruitment)
     if not args.reserve_weight > 0:
         raise InputError("--reserve-weight", f"reserve weight must be positive, got {args.reserve_weight}")
+    if not args.knee_weight >= 0:
+        raise InputError("--knee-weight", f"knee weight must be >= 0, got {args.knee_weight}")
     if not args.lead_in >= 0:
         raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
     design = load_design(args.design)
@@ -56,7 +61,7 @@ def main(args):
                       lead_in=args.lead_in if exo_cases else 0.0)
     from exojax.studies.study import Study
     study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf, args.recruitment,
-                  args.reserve_weight)
+                  args.reserve_weight, args.knee_weight)
     source = str(args.design) if args.design else None
     threads = study.prefetch(cases, design, source)
     results = {}
@@ -73,7 +78,8 @@ def main(args):
                    "lead_in_s": subject.n_lead * args.dt, "dt_s": args.dt, "cutoff_hz": args.cutoff,
                    "grf": "measured" if args.use_measured_grf else "predicted"},
         "design": str(args.design) if args.design else "paper defaults",
-        "static_optimization": {"weight": args.reserve_weight, "force_velocity": not args.no_force_velocity,
+        "static_optimization": {"weight": args.reserve_weight, "knee_weight": args.knee_weight,
+                                "force_velocity": not args.no_force_velocity,
                                 "method": args.recruitment,
                                 "coordinates": [subject.human.coords[i - 6] for i in subject.so_coords]},
         "cases": {c: report.case_summary(subject, r) for c, r in results.items()},

@@ -141,7 +141,8 @@ def _arrays(subject, cyc, method, tendon, mesh, force_velocity):
 
 
 def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="static",
-                       tendon="compliant", mesh=MESH, chunk=None, reserve_weight=100.0):
+                       tendon="compliant", mesh=MESH, chunk=None, reserve_weight=100.0, knee_weight=0.0,
+                       shank_external=None):
     """Recruitment over the moving leg coordinates (both legs, all 80 muscles), on the reported
     cycle (or the track ``frames`` slice); tau has one row per frame.
 
@@ -152,13 +153,46 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     long-tendon muscles (soleus, gastrocnemii) in running push-off. chunk (static): frames
     solved at a time, for a large outer vmap over designs (exojax sweep); results are the same.
     reserve_weight: w of the cost sum a^2 + w |C|^2 (C in Nm; the paper's 100; Moco's reserves
-    of optimal force 1 Nm correspond to w = 1).
+    of optimal force 1 Nm correspond to w = 1). knee_weight: adds knee_weight (F / BW)^2 per
+    frame and knee, F the axial knee joint reaction force (a joint-load term, as Moco's
+    MocoJointReactionGoal; 0: the paper's cost); shank_external (T, 2, 3): the other external
+    forces on each shank and foot (GRF, tibia strap; legs r, l), needed when knee_weight > 0.
     """
-    x = _arrays(subject, subject.cycle if frames is None else frames, method, tendon, mesh, force_velocity)
+    cyc = subject.cycle if frames is None else frames
+    x = _arrays(subject, cyc, method, tendon, mesh, force_velocity)
     tau, w = tau[:, subject.so_coords], jnp.asarray(reserve_weight, dtype=float)
+    J = tau.shape[1]
+    if knee_weight:
+        tk, Rk = knee_rows(subject, cyc, shank_external, jnp.sqrt(knee_weight / w))
+        tau, x["R"] = jnp.concatenate([tau, tk], 1), jnp.concatenate([x["R"], Rk], 1)
+        x["groups"] = _with_knee_rows(x["groups"], J)
     if method == "static":
-        return _static_jit(tau, x["R"], x["fmax"], x["fp"], x["groups"], w, chunk=chunk)
-    return _dynamic_jit(tau, **x, w=w)
+        out = _static_jit(tau, x["R"], x["fmax"], x["fp"], x["groups"], w, chunk=chunk)
+    else:
+        out = _dynamic_jit(tau, **x, w=w)
+    return out._replace(residual=out.residual[:, :J]) if knee_weight else out
+
+
+def knee_rows(subject, cyc, shank_external, scale):
+    """Two rows (knee r, l) to append to the recruitment's tau (T, 2) and R (T, 2, M): the
+    residual of each is scale x the axial knee joint reaction force in body weights
+    (exojax.muscles.joint_reaction: F = inertial - external - sum_m dir_m f_m along the tibia)."""
+    if shank_external is None:
+        raise ValueError("knee_weight > 0 needs shank_external, the GRF and strap forces on each shank")
+    tr, human = subject.track, subject.human
+    y = jnp.asarray(tr.xmat[cyc][:, [human.body("tibia_r"), human.body("tibia_l")]][..., 1])   # (T, 2, 3)
+    s = scale / subject.body_weight
+    tk = s * jnp.einsum("tki,tki->tk", jnp.asarray(tr.shank_inertial[cyc]) - shank_external, y)
+    Rk = s * jnp.einsum("tkmi,tki->tkm", jnp.asarray(tr.shank_muscle_dir[cyc]), y)
+    return tk, Rk
+
+
+def _with_knee_rows(groups, J):
+    """Groups with the knee rows J (r), J + 1 (l) added to their legs (both to a single group)."""
+    crd = [list(c[c < J]) for c in groups.coords]
+    crd = [c + [J + g] for g, c in enumerate(crd)] if len(crd) == 2 else [crd[0] + [J, J + 1]]
+    n = max(map(len, crd))
+    return Groups(groups.muscles, np.asarray([c + [J + 2] * (n - len(c)) for c in crd]))
 
 
 def recruitment_capacity(subject, tau, method="static", tendon="compliant", mesh=MESH, reserve_weight=100.0,

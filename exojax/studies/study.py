@@ -27,13 +27,14 @@ class Study:
     """Everything shared by the cases of one subject: inputs, compiled simulators."""
 
     def __init__(self, subject, dt, force_velocity=True, use_measured=False, recruitment="static",
-                 reserve_weight=100.0):
+                 reserve_weight=100.0, knee_weight=0.0):
         from exojax._mjx import mjx
         from exojax.exo.model import exo_mjmodel
         self.subject, self.dt = subject, dt
         self.force_velocity, self.use_measured = force_velocity, use_measured
         self.recruitment = recruitment   # muscle recruitment method: 'static' | 'dynamic'
         self.reserve_weight = reserve_weight   # w of the recruitment cost sum a^2 + w |C|^2
+        self.knee_weight = knee_weight   # knee-load term of the cost (0: the paper's)
         self.static = make_static(subject, mjx.put_model(exo_mjmodel()))
         self.inputs = make_inputs(subject)
         self._sim = {}
@@ -92,7 +93,8 @@ class Study:
             grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
             tau = exo.tau
         so = muscle_recruitment(sub, tau, self.force_velocity, method=self.recruitment,
-                                reserve_weight=self.reserve_weight)
+                                reserve_weight=self.reserve_weight, knee_weight=self.knee_weight,
+                                shank_external=shank_external(grf, exo) if self.knee_weight else None)
         check_simulation(case, sub.cycle_time, {"joint torque": tau, "GRF": grf.force,
                                                 "muscle activation": so.activation}, blame)
         result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
@@ -117,6 +119,13 @@ class Study:
                 "periodicity": periodicity_error(exo, self.inputs.exo_q[self.subject.cycle])}
 
 
+def shank_external(grf, exo):
+    """(T, 2, 3) external forces on each shank and foot (legs r, l): GRF and the tibia strap."""
+    if exo is None:
+        return grf.force
+    return grf.force + exo.strap_on_human[:, [STRAPS.index("tibia_r"), STRAPS.index("tibia_l")]]
+
+
 def knee_jrf(subject, result, side):
     """Axial knee joint reaction force (N, compression negative) over the reported cycle."""
     tr = subject.track
@@ -131,7 +140,9 @@ def knee_jrf(subject, result, side):
     return axial(F, jnp.asarray(tr.xmat[cyc, tibia]))
 
 
-def run_noexo(subject, use_measured=False, force_velocity=True, recruitment="static", reserve_weight=100.0):
+def run_noexo(subject, use_measured=False, force_velocity=True, recruitment="static", reserve_weight=100.0,
+              knee_weight=0.0):
     grf, tau = cycle_part(subject, human_loads(subject, use_measured=use_measured))
-    so = muscle_recruitment(subject, tau, force_velocity, method=recruitment, reserve_weight=reserve_weight)
+    so = muscle_recruitment(subject, tau, force_velocity, method=recruitment, reserve_weight=reserve_weight,
+                            knee_weight=knee_weight, shank_external=grf.force)
     return {"grf": grf, "tau": tau, "recruitment": so}
