@@ -109,3 +109,45 @@ def test_subject19_knee_weight_trades_knee_load_for_reserves(subject19):
     assert np.abs(np.asarray(so.residual)).max() <= 61.0 and int((a.max(0) >= 0.99).sum()) <= 23
     rise, fall = violation(a, 0.001)
     assert max(rise.max(), fall.max()) < 1e-12
+
+
+class _Recorded(Exception):
+    pass
+
+
+@pytest.mark.parametrize("where", ["objectives", "sweep"])
+def test_optimize_and_sweep_recruit_with_the_studys_weights(default, monkeypatch, where):
+    """exojax optimize's objective and exojax sweep's case function pass the Study's reserve and
+    knee weights to the recruitment, with the GRF plus each tibia strap's force on the human as
+    the shank's external force (traced with jax.eval_shape: nothing is computed)."""
+    import importlib
+
+    import jax
+    from exojax.exo.design import default_design
+    from exojax.exo.hybrid import STRAPS
+    from exojax.studies.study import Study
+    mod = importlib.import_module(f"exojax.studies.{where}")
+    seen = {}
+
+    def record(sub, tau, *args, **kw):
+        seen.update(kw, tau=tau)
+        raise _Recorded
+    monkeypatch.setattr(mod, "muscle_recruitment", record)
+    sub = default[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        study = Study(sub, 0.001, reserve_weight=2.0, knee_weight=5.0)
+    if where == "objectives":
+        f = mod.design_objective(study, "mac", frames=slice(0, 50))
+    else:
+        f = lambda d: mod.case_result(study, "mac", d)  # noqa: E731
+    with pytest.raises(_Recorded):
+        jax.eval_shape(f, default_design())
+    assert seen["reserve_weight"] == 2.0 and seen["knee_weight"] == 5.0
+    assert seen["shank_external"].shape == (seen["tau"].shape[0], 2, 3)
+    # the external force is the GRF and the strap of the same leg (r, l)
+    from exojax.exo.hybrid import shank_external
+    grf, strap = np.random.default_rng(0).normal(size=(3, 2, 3)), np.random.default_rng(1).normal(size=(3, 4, 3))
+    exo = type("Exo", (), {"strap_on_human": strap})
+    for k, s in enumerate("rl"):
+        np.testing.assert_array_equal(shank_external(grf, exo)[:, k], grf[:, k] + strap[:, STRAPS.index(f"tibia_{s}")])

@@ -110,6 +110,8 @@ def test_bad_options(capsys, tmp_path, checkpoint):
     assert "unknown controller" in _bad(capsys, ["--controller", "pid"], "--controller", out)
     assert "unknown objective" in _bad(capsys, ["--objective", "speed"], "--objective", out)
     assert "unknown method" in _bad(capsys, ["--recruitment", "fast"], "--recruitment", out)
+    assert "must be positive" in _bad(capsys, ["--reserve-weight", "0"], "--reserve-weight", out)
+    assert "must be >= 0" in _bad(capsys, ["--knee-weight", "-2"], "--knee-weight", out)
     space = json.loads((ROOT / "models" / "design_space.json").read_text())
     space["families"]["femur_length"]["params"]["geometry.femur_length"]["lower"] = 0.05
     f = tmp_path / "space.json"

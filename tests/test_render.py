@@ -283,7 +283,8 @@ def test_single_panel_legend_is_not_clipped(tmp_path):
 
 @pytest.mark.parametrize("argv, where", [(["--case", "exo"], "--case"), (["--snapshots", "11"], "--snapshots"),
                                           (["--speed", "0"], "--speed"),
-                                          (["--recruitment", "x"], "--recruitment")])
+                                          (["--recruitment", "x"], "--recruitment"),
+                                          (["--knee-weight", "-1"], "--knee-weight")])
 def test_render_bad_options_are_one_line(tmp_path, capsys, argv, where):
     from exojax.cli import main
     out = tmp_path / "out"

@@ -41,6 +41,8 @@ def run_error(capsys, argv):
     (["--grid", "mass.femur=-1:3:2"], "outside the parameter's physical bounds"),
     (["--grid", "strap.femur.k.0=1e5:1e6:200:log,strap.tibia.k.0=1e5:1e6:100:log"], "more than the limit"),
     (["--grid", "strap.femur.k.0=1e4:1e6:4"], "outside the parameter's physical bounds 20000:1e+06"),
+    (["--grid", "strap.femur.k.0=1e5:2e5:2", "--knee-weight", "-1"], "knee weight must be >= 0"),
+    (["--grid", "strap.femur.k.0=1e5:2e5:2", "--reserve-weight", "0"], "reserve weight must be positive"),
 ])
 def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, args, problem):
     out = tmp_path / "sweep"

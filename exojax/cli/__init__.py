@@ -48,6 +48,24 @@ def add_human_options(p):
     p.add_argument("--design", type=Path, help="JSON file overriding exoskeleton design parameters")
 
 
+def add_recruitment_options(p):
+    """Muscle recruitment options, shared by run, sweep, optimize and render."""
+    p.add_argument("--recruitment", default="static",
+                   help="muscle recruitment: static (the paper's static optimization, rigid tendons) or "
+                        "dynamic (activation dynamics over the cycle, compliant tendons)")
+    p.add_argument("--reserve-weight", type=finite, default=100.0,
+                   help="w of the recruitment cost sum a^2 + w |reserve torque (Nm)|^2: the paper's 100; "
+                        "1 is Moco's reserves of optimal force 1 Nm; lower w lets fewer muscles saturate")
+    p.add_argument("--knee-weight", type=finite, default=0.0,
+                   help="adds this x (axial knee joint reaction force / body weight)^2 per knee to the "
+                        "recruitment cost, as Moco's MocoJointReactionGoal (default 0: the paper's cost)")
+
+
+def check_recruitment_options(args):
+    from exojax.muscles.recruitment import check_options
+    check_options(args.recruitment, args.reserve_weight, args.knee_weight)
+
+
 def check_human_options(args):
     """Validate the shared options before any computation."""
     if args.mass is not None and not args.mass > 0:

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from exojax.cli import add_recruitment_options
 from exojax.errors import InputError
 
 
@@ -21,8 +22,7 @@ def add_arguments(p):
     p.add_argument("--params", help="parameter families, comma separated (models/design_space.json); default: its default_families")
     p.add_argument("--space", type=Path, help="design-space JSON (default models/design_space.json)")
     p.add_argument("--objective", default="peak", help=f"{' | '.join(OBJECTIVES)}: smooth peak activation + reserve torque, or recruitment effort")
-    p.add_argument("--recruitment", default="static",
-                   help="muscle recruitment: static (the paper's static optimization) or dynamic (activation dynamics)")
+    add_recruitment_options(p)
     p.add_argument("--muscles", help="muscles of the peak objective, comma separated (paper groups or MyoLeg names); default the six reported")
     p.add_argument("--steps", type=int, default=30, help="optimizer steps")
     p.add_argument("--lr", type=float, default=0.1, help="Adam learning rate (in the unconstrained variables)")
@@ -51,7 +51,7 @@ def settings_from_args(args):
     motion = {"motion": str(args.motion), "grf": str(args.grf), "mass": args.mass, "model": str(args.model),
               "cutoff": args.cutoff, "dt": args.dt, "lead_in": args.lead_in}
     return Settings(controller=args.controller, families=_split(args.params), objective=args.objective,
-                    recruitment=args.recruitment,
+                    recruitment=args.recruitment, reserve_weight=args.reserve_weight, knee_weight=args.knee_weight,
                     muscles=_split(args.muscles) or REPORTED, steps=args.steps, lr=args.lr, clip=args.clip,
                     patience=args.patience,
                     limits=Limits(args.femur_limit, args.tibia_limit, args.actuator_limit, args.muscle_rise_limit),
@@ -103,7 +103,8 @@ def optimize(settings=None, motion=None, grf=None, mass=None, model=None, cutoff
     t0 = time.perf_counter()
     subject = prepare(motion, grf, mass, model, cutoff, dt, lead_in=lead_in)
     check_settings(settings, subject.human)
-    study = Study(subject, dt, recruitment=settings.recruitment)
+    study = Study(subject, dt, recruitment=settings.recruitment, reserve_weight=settings.reserve_weight,
+                  knee_weight=settings.knee_weight)
     progress(f"optimizing {ds.size} parameters ({', '.join(ds.families)}) for {settings.controller}, "
              f"objective {settings.objective} (compiling the gradient first)")
     res = run_optimizer(study, settings, ds, start, out, resume, frames=frames, show_progress=show_progress)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from exojax.cli import finite
+from exojax.cli import add_recruitment_options, check_recruitment_options, finite
 from exojax.errors import InputError
 from exojax.studies import CASES
 
@@ -17,8 +17,7 @@ def add_arguments(r):
                    help="simulated time before the reported gait cycle (exo start-up transient), s")
     r.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
-    r.add_argument("--recruitment", default="static",
-                   help="muscle recruitment for the muscle colours: static (the paper's) or dynamic")
+    add_recruitment_options(r)
     r.add_argument("--snapshots", type=int, default=8, help="instants in fig4 (6-10)")
     r.add_argument("--speed", type=finite, default=0.25, help="video playback speed (x real time, 30 fps)")
     r.add_argument("--no-video", action="store_true", help="figures only")
@@ -30,8 +29,7 @@ def add_arguments(r):
 def _check(args):
     if args.case not in CASES:
         raise InputError("--case", f"unknown case '{args.case}' (choose from {', '.join(CASES)})")
-    from exojax.muscles.recruitment import check_method
-    check_method(args.recruitment)
+    check_recruitment_options(args)
     if not 6 <= args.snapshots <= 10:
         raise InputError("--snapshots", f"must be 6-10 instants, got {args.snapshots}")
     if not 0.01 <= args.speed <= 4:
@@ -64,7 +62,8 @@ def main(args):
     exo = args.case != "noexo"
     subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt,
                       lead_in=args.lead_in if exo else 0.0)
-    study = Study(subject, args.dt, not args.no_force_velocity, recruitment=args.recruitment)
+    study = Study(subject, args.dt, not args.no_force_velocity, recruitment=args.recruitment,
+                  reserve_weight=args.reserve_weight, knee_weight=args.knee_weight)
     progress(f"case {args.case}" + (" (hybrid simulation)" if exo else ""))
     result = study.run(args.case, design, str(args.design) if args.design else None)
     frames = render.case_frames(study, args.case, design, result)

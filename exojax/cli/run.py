@@ -4,7 +4,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from exojax.cli import finite
+from exojax.cli import add_recruitment_options, check_recruitment_options, finite
 from exojax.errors import InputError
 from exojax.studies import CASES
 
@@ -17,15 +17,7 @@ def add_arguments(r):
                    help="simulated time before the reported gait cycle (exo start-up transient), s")
     r.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
-    r.add_argument("--recruitment", default="static",
-                   help="muscle recruitment: static (the paper's static optimization, rigid tendons) or "
-                        "dynamic (activation dynamics over the cycle, compliant tendons)")
-    r.add_argument("--reserve-weight", type=finite, default=100.0,
-                   help="w of the recruitment cost sum a^2 + w |reserve torque (Nm)|^2: the paper's 100; "
-                        "1 is Moco's reserves of optimal force 1 Nm; lower w lets fewer muscles saturate")
-    r.add_argument("--knee-weight", type=finite, default=0.0,
-                   help="adds this x (axial knee joint reaction force / body weight)^2 per knee to the "
-                        "recruitment cost, as Moco's MocoJointReactionGoal (default 0: the paper's cost)")
+    add_recruitment_options(r)
 
 
 def main(args):
@@ -46,12 +38,7 @@ def main(args):
         raise InputError("--use-measured-grf", "needs --grf with measured ground reaction forces")
     if args.use_measured_grf and any(c != "noexo" for c in cases):
         raise InputError("--use-measured-grf", "measured GRF only applies to the noexo case")
-    from exojax.muscles.recruitment import check_method
-    check_method(args.recruitment)
-    if not args.reserve_weight > 0:
-        raise InputError("--reserve-weight", f"reserve weight must be positive, got {args.reserve_weight}")
-    if not args.knee_weight >= 0:
-        raise InputError("--knee-weight", f"knee weight must be >= 0, got {args.knee_weight}")
+    check_recruitment_options(args)
     if not args.lead_in >= 0:
         raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
     design = load_design(args.design)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from exojax.cli import add_recruitment_options, check_recruitment_options
 from exojax.errors import InputError
 from exojax.exo.controllers import CONTROLLERS
 from exojax.studies.sweep_spec import DESIGN_LIMIT, SAMPLINGS
@@ -28,8 +29,7 @@ def add_arguments(p):
                    help="simulated time before the reported gait cycle (exo start-up transient), s")
     p.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
-    p.add_argument("--recruitment", default="static", help="muscle recruitment: static or dynamic (as in "
-                                                          "exojax run)")
+    add_recruitment_options(p)
     p.add_argument("--objective", choices=("peak", "effort"),
                    help="add exojax optimize's objective (and its penalty) per design; about doubles the "
                         "time per design (it simulates and recruits again)")
@@ -57,8 +57,7 @@ def main(args):
         raise InputError("--controller", "a controller is given twice")
     if args.chunk is not None and args.chunk <= 0:
         raise InputError("--chunk", f"chunk size must be positive, got {args.chunk}")
-    from exojax.muscles.recruitment import check_method
-    check_method(args.recruitment)
+    check_recruitment_options(args)
     if not args.lead_in >= 0:
         raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
     base, overrides = _base_design(args.design)
@@ -67,7 +66,8 @@ def main(args):
     if args.out.exists() and not args.out.is_dir():
         raise InputError(args.out, "exists and is not a directory")
     setup = Setup(_abs(args.motion), _abs(args.grf), args.mass, _abs(args.model), args.cutoff, args.dt,
-                  args.lead_in, not args.no_force_velocity, overrides, args.objective, args.recruitment)
+                  args.lead_in, not args.no_force_velocity, overrides, args.objective, args.recruitment,
+                  args.reserve_weight, args.knee_weight)
     check_manifest(args.out, identity(spec, setup, controllers), args.chunk)
     progress(f"sweep: {spec.n_designs} designs x {len(controllers)} controller(s) -> {args.out}")
     stats, table = run_sweep(args.out, spec, setup, controllers, case_summary, args.chunk, args.ray_address)

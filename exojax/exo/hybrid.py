@@ -118,6 +118,14 @@ def make_static(subject, mx):
     return Static(mx, fit, float(subject.ground_z), rows, seg)
 
 
+def shank_external(grf_force, exo=None):
+    """(T, 2, 3) external forces on each shank and foot (legs r, l): the GRF and, with an exo
+    (StepOut frames), its tibia strap's force on the human."""
+    if exo is None:
+        return grf_force
+    return grf_force + exo.strap_on_human[:, [STRAPS.index("tibia_r"), STRAPS.index("tibia_l")]]
+
+
 def strap_sites(design, static):
     """Human-side strap points in segment frames, STRAPS order."""
     out = []

@@ -121,6 +121,15 @@ def check_method(method):
         raise InputError("--recruitment", f"unknown method '{method}' (choose from {', '.join(METHODS)})")
 
 
+def check_options(method, reserve_weight=100.0, knee_weight=0.0):
+    """InputError (named by the command-line option) unless the recruitment options are valid."""
+    check_method(method)
+    if not reserve_weight > 0:
+        raise InputError("--reserve-weight", f"reserve weight must be positive, got {reserve_weight}")
+    if not knee_weight >= 0:
+        raise InputError("--knee-weight", f"knee weight must be >= 0, got {knee_weight}")
+
+
 def _arrays(subject, cyc, method, tendon, mesh, force_velocity):
     """The recruitment's per-frame inputs from the HumanTrack (validated method and tendon)."""
     check_method(method)

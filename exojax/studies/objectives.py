@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from exojax.errors import InputError
-from exojax.exo.hybrid import simulate
+from exojax.exo.hybrid import shank_external, simulate
 from exojax.muscles.recruitment import muscle_recruitment
 from exojax.muscles.static_optimization import smooth_max
 from exojax.studies import constraints
@@ -70,8 +70,10 @@ def design_objective(study, controller, kind="peak", muscles=REPORTED, limits=No
     def f(design, reference=None, limits=None):
         limits = constraints.as_numbers(default_limits if limits is None else limits)
         out = simulate(design, st, inputs, controller, dt)
-        so = muscle_recruitment(sub, out.tau[start:], study.force_velocity, slice(start, stop), method=method,
-                                tendon=tendon)
+        cyc = jax.tree_util.tree_map(lambda x: x[start:], out)
+        so = muscle_recruitment(sub, cyc.tau, study.force_velocity, slice(start, stop), method=method,
+                                tendon=tendon, reserve_weight=study.reserve_weight, knee_weight=study.knee_weight,
+                                shank_external=shank_external(cyc.grf_force, cyc) if study.knee_weight else None)
         a = so.activation
         groups = jnp.stack([a[:, c].max(axis=1) for c in cols.values()])          # (m, T)
         true_peak = groups.max(axis=1)
@@ -79,7 +81,6 @@ def design_objective(study, controller, kind="peak", muscles=REPORTED, limits=No
         reserve = jnp.mean(jnp.sum(so.residual ** 2, axis=1))
         effort = jnp.sum(so.cost) * dt
         value = smooth.mean() + reserve_weight * reserve if kind == "peak" else effort
-        cyc = jax.tree_util.tree_map(lambda x: x[start:], out)
         penalty = constraints.penalty(cyc, limits, smooth, reference)
         strap, actuator = constraints.peak_forces(cyc)
         aux = {"true_peak": true_peak, "smooth_peak": smooth, "reserve": reserve, "effort": effort,

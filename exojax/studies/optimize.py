@@ -33,6 +33,8 @@ class Settings:
     families: tuple = ()
     objective: str = "peak"
     recruitment: str = "static"   # muscle recruitment method (exojax.muscles.recruitment.METHODS)
+    reserve_weight: float = 100.0  # the recruitment cost's w and knee-load weight (muscle_recruitment)
+    knee_weight: float = 0.0
     muscles: tuple = REPORTED
     steps: int = 30
     lr: float = 0.1
@@ -56,8 +58,8 @@ def check_settings(s, human_muscles=None):
         raise InputError("--controller", f"unknown controller '{s.controller}' (choose from {', '.join(CONTROLLERS)})")
     if s.objective not in OBJECTIVES:
         raise InputError("--objective", f"unknown objective '{s.objective}' (choose from {', '.join(OBJECTIVES)})")
-    from exojax.muscles.recruitment import check_method
-    check_method(s.recruitment)
+    from exojax.muscles.recruitment import check_options
+    check_options(s.recruitment, s.reserve_weight, s.knee_weight)
     if not (isinstance(s.steps, int) and s.steps > 0):
         raise InputError("--steps", f"number of steps must be a positive integer, got {s.steps}")
     if not (np.isfinite(s.lr) and s.lr > 0):

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 
 from exojax.exo.controllers import CONTROLLERS
 from exojax.exo.design import check_fit
-from exojax.exo.hybrid import STRAPS, make_inputs, make_static, simulate
+from exojax.exo.hybrid import STRAPS, make_inputs, make_static, shank_external, simulate
 from exojax.exo.settling import decay_rate_fn, periodicity_error
 from exojax.human.grf import GRF
 from exojax.human.loads import human_loads
@@ -94,7 +94,7 @@ class Study:
             tau = exo.tau
         so = muscle_recruitment(sub, tau, self.force_velocity, method=self.recruitment,
                                 reserve_weight=self.reserve_weight, knee_weight=self.knee_weight,
-                                shank_external=shank_external(grf, exo) if self.knee_weight else None)
+                                shank_external=shank_external(grf.force, exo) if self.knee_weight else None)
         check_simulation(case, sub.cycle_time, {"joint torque": tau, "GRF": grf.force,
                                                 "muscle activation": so.activation}, blame)
         result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
@@ -117,13 +117,6 @@ class Study:
         rate, lead = self._rates[key], self.subject.n_lead * self.dt
         return {"lead_in_s": lead, "slowest_strap_mode_per_s": rate, "transient_left": float(jnp.exp(-rate * lead)),
                 "periodicity": periodicity_error(exo, self.inputs.exo_q[self.subject.cycle])}
-
-
-def shank_external(grf, exo):
-    """(T, 2, 3) external forces on each shank and foot (legs r, l): GRF and the tibia strap."""
-    if exo is None:
-        return grf.force
-    return grf.force + exo.strap_on_human[:, [STRAPS.index("tibia_r"), STRAPS.index("tibia_l")]]
 
 
 def knee_jrf(subject, result, side):

@@ -18,6 +18,7 @@ import numpy as np
 
 from exojax.errors import InputError
 from exojax.exo.design import stack_designs
+from exojax.exo.hybrid import shank_external
 from exojax.human.grf import GRF
 from exojax.human.subject import cycle_part
 from exojax.muscles.recruitment import muscle_recruitment
@@ -46,6 +47,8 @@ class Setup:
     base_design: dict = field(default_factory=dict)   # design overrides (JSON), as in --design
     objective: str | None = None   # exojax optimize's objective (peak|effort) as a column, or none
     recruitment: str = "static"    # muscle recruitment method (exojax.muscles.recruitment.METHODS)
+    reserve_weight: float = 100.0  # the recruitment cost's w and knee-load weight (muscle_recruitment)
+    knee_weight: float = 0.0
 
     def to_json(self):
         return dict(self.__dict__)
@@ -77,7 +80,8 @@ class Engine:
         self.base = apply_overrides(default_design(), setup.base_design, "--design")
         sub = prepare(_path(setup.motion), _path(setup.grf), setup.mass, _path(setup.model), setup.cutoff,
                       setup.dt, lead_in=setup.lead_in)
-        self.study = Study(sub, setup.dt, setup.force_velocity, recruitment=setup.recruitment)
+        self.study = Study(sub, setup.dt, setup.force_velocity, recruitment=setup.recruitment,
+                           reserve_weight=setup.reserve_weight, knee_weight=setup.knee_weight)
         self._fn = {}
         self.per_design_bytes = None
 
@@ -145,7 +149,8 @@ def case_result(study, controller, design):
     exo = cycle_part(sub, study.simulator(controller)(design, study.inputs))
     grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
     so = muscle_recruitment(sub, exo.tau, study.force_velocity, method=study.recruitment, chunk=RECRUIT_CHUNK,
-                            reserve_weight=study.reserve_weight)
+                            reserve_weight=study.reserve_weight, knee_weight=study.knee_weight,
+                            shank_external=shank_external(exo.grf_force, exo) if study.knee_weight else None)
     r = {"grf": grf, "tau": exo.tau, "recruitment": so, "exo": exo}
     r["knee_jrf"] = knee_jrf(sub, r, "l")
     return r
