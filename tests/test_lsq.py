@@ -60,6 +60,31 @@ def test_spd_solve_matches_lapack():
         assert np.linalg.norm(x[k] - ref[k]) <= 1e-13 * c * np.linalg.norm(ref[k]), (k, c)
 
 
+def test_spd_solve_gradient_matches_central_differences():
+    """spd_solve's hand-written derivative (the factor reused, K_bar on the lower triangle that
+    the factorization reads) against float64 central differences in every entry of K and r,
+    vmapped, with K not symmetric above the diagonal."""
+    from exojax.linalg import spd_solve
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(3, 6, 6))
+    K = A @ A.transpose(0, 2, 1) + 3 * np.eye(6) + np.triu(rng.normal(size=(3, 6, 6)), 1)
+    r, w = rng.normal(size=(3, 6)), rng.normal(size=(3, 6))
+    f = jax.jit(lambda K, r: jnp.sum(jnp.sin(jax.vmap(spd_solve)(K, r)) * w))
+    gK, gr = jax.grad(f, argnums=(0, 1))(K, r)
+    h = 1e-6
+    for arg, g in ((0, gK), (1, gr)):
+        x = (K, r)[arg]
+        fd = np.zeros(x.shape)
+        for i in np.ndindex(x.shape):
+            e = np.zeros(x.shape)
+            e[i] = h
+            hi, lo = [list((K, r)) for _ in range(2)]
+            hi[arg], lo[arg] = x + e, x - e
+            fd[i] = (f(*hi) - f(*lo)) / (2 * h)
+        np.testing.assert_allclose(np.asarray(g), fd, rtol=0, atol=1e-8 * np.abs(fd).max())
+    assert np.abs(np.triu(np.asarray(gK), 1)).max() == 0.0     # the upper triangle is not read
+
+
 class _Static:
     hip_knee_rows = tuple(range(8))
 
