@@ -71,7 +71,11 @@ def test_default_motion_four_cases(tmp_path):
         r = s["cases"][c]
         assert set(r["peak_strap_force_N"]) == {"femur_l", "tibia_l", "femur_r", "tibia_r"}
         assert set(r["peak_actuator_force_N"]) == {"pelvis_l", "hip_l", "knee_l", "pelvis_r", "hip_r", "knee_r"}
-        assert r["peak_knee_jrf_N"] > 0
+        knee = read_table(out / f"{c}_knee_jrf.sto")
+        assert knee.columns == ["knee_l_axial_force", "knee_r_axial_force"]
+        assert r["peak_knee_jrf_N"] > 0 and r["peak_knee_jrf_right_N"] > 0
+        assert r["peak_knee_jrf_N"] == pytest.approx(-knee.data[:, 0].min(), rel=1e-6)
+        assert r["peak_knee_jrf_right_N"] == pytest.approx(-knee.data[:, 1].min(), rel=1e-6)
         assert len(read_table(out / f"{c}_exo.sto").columns) == 12 + 6 + 6
     md = (out / "table3.md").read_text()
     assert "| mac |" in md and "Paper" in md

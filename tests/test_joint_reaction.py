@@ -17,18 +17,20 @@ def standing():
     return human, build_track(human, np.array([0.0, 0.01]), q, 0 * q, 0 * q)
 
 
-def test_static_shank_load_is_compression(standing):
-    from exojax.muscles.joint_reaction import axial, knee_force
+@pytest.mark.parametrize("side", ["r", "l"])
+def test_static_shank_load_is_compression(standing, side):
+    from exojax.muscles.joint_reaction import SIDE_INDEX, axial, knee_force
     human, tr = standing
-    shank = ("tibia_l", "talus_l", "calcn_l", "toes_l")
+    k = SIDE_INDEX[side]
+    shank = tuple(f"{b}_{side}" for b in ("tibia", "talus", "calcn", "toes"))
     m_shank = sum(human.model.body_mass[human.body(b)] for b in shank)
-    np.testing.assert_allclose(tr.shank_inertial[0, 1], [0, 0, m_shank * 9.81], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(tr.shank_inertial[0, k], [0, 0, m_shank * 9.81], rtol=1e-9, atol=1e-9)
     W = 0.5 * 70.0 * 9.81
     grf = jnp.array([[0.0, 0.0, W]])
-    F = knee_force(jnp.asarray(tr.shank_inertial[:1, 1]), jnp.asarray(tr.shank_muscle_dir[:1, 1]),
+    F = knee_force(jnp.asarray(tr.shank_inertial[:1, k]), jnp.asarray(tr.shank_muscle_dir[:1, k]),
                    jnp.zeros((1, human.model.nu)), grf)
-    jrf = axial(F, jnp.asarray(tr.xmat[:1, human.body("tibia_l")]))
-    tilt = tr.xmat[0, human.body("tibia_l")][2, 1]        # tibia long axis vs vertical
+    jrf = axial(F, jnp.asarray(tr.xmat[:1, human.body(f"tibia_{side}")]))
+    tilt = tr.xmat[0, human.body(f"tibia_{side}")][2, 1]        # tibia long axis vs vertical
     assert float(jrf[0]) == pytest.approx(-(W - m_shank * 9.81) * tilt, rel=1e-9)
 
 

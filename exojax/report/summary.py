@@ -53,13 +53,15 @@ def case_summary(subject, result):
             "peak_grf_N": metrics.peak_grf(grf.force),
             "peak_activation": metrics.peak_activation(human, so.activation),
             "peak_flight_residual_N": float(np.abs(np.asarray(grf.residual)[:, :3]).max()),
-            "peak_knee_jrf_N": float(max(0.0, -np.asarray(result["knee_jrf"]).min())),
+            "peak_knee_jrf_N": float(max(0.0, -np.asarray(result["knee_jrf"]).min())),   # left, as the paper
             "static_optimization": {"max_residual_Nm": float(np.abs(res).max()),
                                     "mean_abs_residual_Nm": float(np.abs(res).mean()),
                                     "frames_residual_below_2pct_peak": float(
                                         np.mean(np.all(np.abs(res) < 0.02 * peak, axis=1)))},
             "peak_reserve_Nm": reserve_peaks(human, subject.so_coords, res),
             "muscles_saturated": int(np.sum(np.asarray(so.activation).max(axis=0) >= 0.99))}
+    if "knee_jrf_r" in result:
+        out["peak_knee_jrf_right_N"] = float(max(0.0, -np.asarray(result["knee_jrf_r"]).min()))
     exo = result.get("exo")
     if exo is not None:
         st, act = np.abs(np.asarray(exo.strap)), np.abs(np.asarray(exo.actuator))
@@ -86,7 +88,9 @@ def write_case(out, case, subject, result):
     _write_both(out, f"{case}_activations", t, list(human.muscles), np.asarray(result["recruitment"].activation))
     _write_both(out, f"{case}_reserves", t, [f"{n}_reserve" for n in reserve_names(human, subject.so_coords)],
                 np.asarray(result["recruitment"].residual))
-    _write_both(out, f"{case}_knee_jrf", t, ["knee_l_axial_force"], np.asarray(result["knee_jrf"])[:, None])
+    knees = [k for k in ("knee_jrf", "knee_jrf_r") if k in result]
+    _write_both(out, f"{case}_knee_jrf", t, ["knee_l_axial_force", "knee_r_axial_force"][:len(knees)],
+                np.stack([np.asarray(result[k]) for k in knees], axis=1))
     exo = result.get("exo")
     if exo is not None:
         cols = [f"strap_{n}_{a}" for n in STRAPS for a in AXES] + [f"actuator_{a}" for a in ACTUATORS]

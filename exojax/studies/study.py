@@ -105,7 +105,8 @@ class Study:
                               f"{tr['transient_left']:.1%} of the exo's start-up transient in it (slowest strap "
                               f"mode {tr['slowest_strap_mode_per_s']:.1f} 1/s); give --lead-in, or a motion that "
                               "starts earlier")
-        result["knee_jrf"] = knee_jrf(sub, result, "l")
+        result["knee_jrf"] = knee_jrf(sub, result, "l")      # the paper's (Figure 11)
+        result["knee_jrf_r"] = knee_jrf(sub, result, "r")
         return result
 
     def transient(self, design, exo):

@@ -152,7 +152,7 @@ def case_result(study, controller, design):
                             reserve_weight=study.reserve_weight, knee_weight=study.knee_weight,
                             shank_external=shank_external(exo.grf_force, exo) if study.knee_weight else None)
     r = {"grf": grf, "tau": exo.tau, "recruitment": so, "exo": exo}
-    r["knee_jrf"] = knee_jrf(sub, r, "l")
+    r["knee_jrf"], r["knee_jrf_r"] = knee_jrf(sub, r, "l"), knee_jrf(sub, r, "r")
     return r
 
 
