@@ -48,7 +48,8 @@ def _substitute(L, r):
 def spd_solve(K, r):
     """x with K x = r for a small SPD matrix K (n, n) (n static) and r (n,); K's lower triangle
     is read. The derivative reuses the factor: r_bar = K^-1 x_bar, K_bar = -r_bar x^T (folded onto
-    the lower triangle), instead of reversing the unrolled factorization (5x cheaper)."""
+    the lower triangle), instead of reversing the unrolled factorization (7x cheaper in the
+    6x6 time loop)."""
     return _substitute(_factor(K), r)
 
 

@@ -285,10 +285,11 @@ class _Reached(BaseException):
 
 
 _ARG = st.one_of(
-    st.tuples(st.sampled_from(["--mass", "--dt", "--cutoff", "--lead-in"]),
+    st.tuples(st.sampled_from(["--mass", "--dt", "--cutoff", "--lead-in", "--reserve-weight", "--knee-weight"]),
               st.one_of(st.sampled_from(BAD_NUMBERS + ("0", "-1", "1e-9", "0.001", "66", "12", "0.5")),
                         st.floats().map(repr))),
     st.tuples(st.just("--case"), st.sampled_from(["noexo", "passive", "mic", "mac", "turbo", "", "MIC"])),
+    st.tuples(st.just("--recruitment"), st.sampled_from(["static", "dynamic", "Static", ""])),
     st.tuples(st.sampled_from(["--motion", "--grf", "--model", "--design"]),
               st.sampled_from(["missing.mot", ".", "file.txt"])),
     st.tuples(st.sampled_from(["--out"]), st.sampled_from(["out", "file.txt", "file.txt/sub", "a/b/c"])),
@@ -331,3 +332,7 @@ def test_fuzz_cli_arguments(path, args):
     assert sorted(p.name for p in root.rglob("*")) == before, argv      # nothing written
     if code is not None:
         assert code == 2 and len(lines) == 1, (argv, err.getvalue())
+    else:   # reached the computation: the recruitment options (last given wins) were valid too
+        last = {a[0]: a[1] for a in args if len(a) == 2}
+        assert float(last.get("--reserve-weight", 100)) > 0 and float(last.get("--knee-weight", 0)) >= 0
+        assert last.get("--recruitment", "static") in ("static", "dynamic")

@@ -162,7 +162,7 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     long-tendon muscles (soleus, gastrocnemii) in running push-off. chunk (static): frames
     solved at a time, for a large outer vmap over designs (exojax sweep); results are the same.
     reserve_weight: w of the cost sum a^2 + w |C|^2 (C in Nm; the paper's 100; Moco's reserves
-    of optimal force 1 Nm correspond to w = 1). knee_weight: adds knee_weight (F / BW)^2 per
+    of optimal force 1 Nm correspond to w = 1). knee_weight (a float): adds knee_weight (F / BW)^2 per
     frame and knee, F the axial knee joint reaction force (a joint-load term, as Moco's
     MocoJointReactionGoal; 0: the paper's cost); shank_external (T, 2, 3): the other external
     forces on each shank and foot (GRF, tibia strap; legs r, l), needed when knee_weight > 0.
