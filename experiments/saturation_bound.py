@@ -5,7 +5,8 @@ dynamic recruitment (each frame free, and under its activation dynamics), per le
 (exojax.muscles.bounds):
 - the least largest reserve torque of any recruitment with a <= 1, and with a <= 0.99 (if that is
   within the reserve target, some recruitment meets it with no muscle saturated);
-- the least peak axial knee compression (left, body weights) with every |reserve| <= --reserve;
+- the least peak axial knee compression (each knee, body weights) with every |reserve| <=
+  --reserve, with a <= 1 and with a <= 0.99;
 then the dynamic recruitment itself over a range of reserve weights w: saturated muscles,
 largest reserve and peak knee compression, i.e. what the cost function leaves of those bounds.
 
@@ -56,14 +57,18 @@ def main():
         fmax, fp = recruitment_capacity(sub, tau, method)
         t0 = time.perf_counter()
         res = {"min_max_reserve_nm": {}}
-        for side, m, c in zip("rl", *leg_groups(sub)):
+        for k, (side, m, c) in enumerate(zip("rl", *leg_groups(sub))):
             c = c[c < len(idx)]
             leg = (R[:, c][:, :, m], fmax[:, m], fp[:, m], tau[:, idx][:, c])
-            res["min_max_reserve_nm"][side] = {str(a): bounds.min_max_reserve(*leg, a, msh) for a in (1.0, 0.99)}
-        if max(v["1.0"] for v in res["min_max_reserve_nm"].values()) <= args.reserve:   # leg: the left
-            res["knee_floor_bw"] = bounds.knee_floor(
-                *leg, tr.shank_inertial[T, 1], tr.shank_muscle_dir[T, 1][:, m], tr.xmat[T, sub.human.body("tibia_l")],
-                np.asarray(grf.force)[:, 1], args.reserve, 1.0, msh) / bw
+            res["min_max_reserve_nm"][side] = least = {str(a): bounds.min_max_reserve(*leg, a, msh)
+                                                        for a in (1.0, 0.99)}
+            # the least peak knee compression with every reserve within --reserve, with a <= 1 and,
+            # where feasible, with no muscle at a >= 0.99 (all three of issue 7's targets at once)
+            knee = (tr.shank_inertial[T, k], tr.shank_muscle_dir[T, k][:, m],
+                    tr.xmat[T, sub.human.body(f"tibia_{side}")], np.asarray(grf.force)[:, k], args.reserve)
+            res.setdefault("knee_floor_bw", {})[side] = {
+                str(a): bounds.knee_floor(*leg, *knee, a, msh) / bw for a in (1.0, 0.99)
+                if least[str(a)] <= args.reserve}
         res["lp_s"] = time.perf_counter() - t0
         print(name, res, flush=True)
         out[name] = res
