@@ -103,9 +103,11 @@ def test_reserve_and_knee_weights_reach_the_recruitment(tmp_path):
         warnings.simplefilter("ignore")
         sub = prepare(dt=0.004)
     grf, tau = cycle_part(sub, human_loads(sub))
+    # the default cost through the same compiled program: a knee weight of 1e-12 keeps the knee
+    # rows (the same shapes; the weights are values) but not their effect
     a = {(w, k): np.asarray(muscle_recruitment(sub, tau, method="dynamic", reserve_weight=w, knee_weight=k,
                                                shank_external=grf.force).activation)
-         for w, k in ((1.0, 10.0), (100.0, 0.0))}
+         for w, k in ((1.0, 10.0), (100.0, 1e-12))}
     cols = [written.columns.index(m) for m in sub.human.muscles]
     np.testing.assert_allclose(written.data[:, cols], a[1.0, 10.0], atol=1e-6)
-    assert np.abs(a[1.0, 10.0] - a[100.0, 0.0]).max() > 0.05
+    assert np.abs(a[1.0, 10.0] - a[100.0, 1e-12]).max() > 0.05
