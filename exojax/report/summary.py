@@ -59,9 +59,8 @@ def case_summary(subject, result):
                                     "frames_residual_below_2pct_peak": float(
                                         np.mean(np.all(np.abs(res) < 0.02 * peak, axis=1)))},
             "peak_reserve_Nm": reserve_peaks(human, subject.so_coords, res),
-            "muscles_saturated": int(np.sum(np.asarray(so.activation).max(axis=0) >= 0.99))}
-    if "knee_jrf_r" in result:
-        out["peak_knee_jrf_right_N"] = float(max(0.0, -np.asarray(result["knee_jrf_r"]).min()))
+            "muscles_saturated": int(np.sum(np.asarray(so.activation).max(axis=0) >= 0.99)),
+            "peak_knee_jrf_right_N": float(max(0.0, -np.asarray(result["knee_jrf_r"]).min()))}
     exo = result.get("exo")
     if exo is not None:
         st, act = np.abs(np.asarray(exo.strap)), np.abs(np.asarray(exo.actuator))
@@ -88,9 +87,8 @@ def write_case(out, case, subject, result):
     _write_both(out, f"{case}_activations", t, list(human.muscles), np.asarray(result["recruitment"].activation))
     _write_both(out, f"{case}_reserves", t, [f"{n}_reserve" for n in reserve_names(human, subject.so_coords)],
                 np.asarray(result["recruitment"].residual))
-    knees = [k for k in ("knee_jrf", "knee_jrf_r") if k in result]
-    _write_both(out, f"{case}_knee_jrf", t, ["knee_l_axial_force", "knee_r_axial_force"][:len(knees)],
-                np.stack([np.asarray(result[k]) for k in knees], axis=1))
+    _write_both(out, f"{case}_knee_jrf", t, ["knee_l_axial_force", "knee_r_axial_force"],
+                np.stack([np.asarray(result["knee_jrf"]), np.asarray(result["knee_jrf_r"])], axis=1))
     exo = result.get("exo")
     if exo is not None:
         cols = [f"strap_{n}_{a}" for n in STRAPS for a in AXES] + [f"actuator_{a}" for a in ACTUATORS]

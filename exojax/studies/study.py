@@ -8,7 +8,7 @@ import jax.numpy as jnp
 
 from exojax.exo.controllers import CONTROLLERS
 from exojax.exo.design import check_fit
-from exojax.exo.hybrid import STRAPS, make_inputs, make_static, shank_external, simulate
+from exojax.exo.hybrid import make_inputs, make_static, shank_external, simulate
 from exojax.exo.settling import decay_rate_fn, periodicity_error
 from exojax.human.grf import GRF
 from exojax.human.loads import human_loads
@@ -125,11 +125,9 @@ def knee_jrf(subject, result, side):
     tr = subject.track
     k = SIDE_INDEX[side]
     cyc = subject.cycle
-    strap = None
-    if result["exo"] is not None:
-        strap = result["exo"].strap_on_human[:, STRAPS.index(f"tibia_{side}")]
+    external = shank_external(result["grf"].force, result["exo"])[:, k]     # GRF and tibia strap
     F = knee_force(jnp.asarray(tr.shank_inertial[cyc, k]), jnp.asarray(tr.shank_muscle_dir[cyc, k]),
-                   result["recruitment"].force, result["grf"].force[:, k], strap)
+                   result["recruitment"].force, external)
     tibia = subject.human.body(f"tibia_{side}")
     return axial(F, jnp.asarray(tr.xmat[cyc, tibia]))
 
