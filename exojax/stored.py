@@ -139,6 +139,11 @@ class stored_jit:
         leaves = jax.tree_util.tree_leaves((args, kwargs))
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
             return self._jit(*args, **kwargs)
+        # every array committed to the device: a committed and an uncommitted argument would
+        # otherwise compile (and cache) the same program twice
+        dev = jax.devices()[0]
+        args, kwargs = jax.tree_util.tree_map(
+            lambda x: jax.device_put(x, dev) if isinstance(x, (jax.Array, np.ndarray)) else x, (args, kwargs))
         fixed = {}
         if self._static:    # static arguments, given by name or position, are fixed at trace time
             bound = self._signature.bind(*args, **kwargs).arguments

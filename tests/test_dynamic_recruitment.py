@@ -88,6 +88,49 @@ def test_kkt_certificate(prob, mesh_s):
     assert act[n_box:].sum() > 20
 
 
+def _limited(prob, mesh):
+    """A limit on every row's |residual| halfway between the LP floor (exojax.muscles.bounds: the
+    least largest reserve any recruitment under the dynamics reaches) and the unlimited optimum's."""
+    from exojax.muscles import bounds
+    tau, R, fmax, fp = prob
+    top = np.abs(np.asarray(recruit_dynamic(tau, R, fmax, fp, mesh).residual)).max()
+    floor = bounds.min_max_reserve(R, fmax, fp, tau, 1.0, mesh)
+    return floor + 0.5 * (top - floor)
+
+
+def test_limits_kkt_certificate_and_gradient(prob):
+    """Hard limits on the reserves (rows of the banded QP on every frame): the solution is
+    feasible, reaches the limit, satisfies the KKT conditions with the limit rows among the
+    active constraints (scipy NNLS), and its cost gradient matches central differences."""
+    mesh = make_mesh(T, DT, 0.005)
+    L = _limited(prob, mesh)
+    tau, R, fmax, fp = prob
+    lim = (L,) * J
+    r = recruit_dynamic(tau, R, fmax, fp, mesh, limit=lim)
+    res = np.abs(np.asarray(r.residual))
+    assert res.max() <= L * (1 + 1e-9) and np.sum(res > L * (1 - 1e-7)) >= 1
+    Phi, G, h, grad = dense_qp(prob, mesh)
+    B = R * np.maximum(fmax, FMAX_FLOOR)[:, None, :]
+    d = tau - np.einsum("tjm,tm->tj", R, fp)
+    rows = np.einsum("tjm,tn->tjnm", B, Phi).reshape(T * J, -1)      # B_tj a_t in the node values
+    G = np.vstack([G, rows, -rows])
+    h = np.concatenate([h, (d + L).ravel(), (L - d).ravel()])
+    x, *_ = np.linalg.lstsq(Phi, np.asarray(r.activation), rcond=None)
+    slack = h - G @ x.ravel()
+    assert slack.min() > -1e-9 * L
+    act = slack < 1e-7 * np.maximum(1.0, np.abs(h))
+    g = grad(x)
+    _, rn = nnls(G[act].T, -g, maxiter=20 * act.sum())
+    assert rn < 1e-8 * np.abs(g).max(), (rn, np.abs(g).max())
+    assert act[len(act) - 2 * T * J:].any()
+    f = jax.jit(lambda tau: jnp.sum(recruit_dynamic(tau, R, fmax, fp, mesh, limit=lim).cost))
+    v = np.random.default_rng(7).standard_normal(tau.shape) * np.abs(tau)
+    ad = float(jnp.sum(jax.grad(f)(tau) * v))
+    eps = 1e-5
+    fd = (float(f(tau + eps * v)) - float(f(tau - eps * v))) / (2 * eps)
+    assert abs(ad - fd) <= 1e-4 * abs(fd), (ad, fd)
+
+
 def test_activation_dynamics_on_every_frame(prob):
     """Explicit-Euler bounds a_{t+1} <= a_t + dt (1 - a_t)/tau_act, a_{t+1} >= a_t (1 - dt/tau_deact)
     hold on every 1 ms frame (also between 5 ms nodes), and are reached (not vacuous)."""
@@ -375,9 +418,49 @@ def test_subject19_low_reserve_weight_meets_saturation_and_reserves(subject19_lo
 @needs_shared
 @pytest.mark.shared
 @pytest.mark.xfail(strict=True, reason="the sum a^2 cost keeps the knee above 13 BW at every reserve weight "
-                                      "(17.6-17.9 BW over w = 0.03-100), against an LP floor of 9.1 BW")
+                                      "(17.6-17.9 BW over w = 0.03-100), against an LP floor of 9.1 BW; "
+                                      "--knee-limit makes it a constraint (test_subject19_limits_meet_issue_7_targets)")
 def test_subject19_low_reserve_weight_knee(subject19_low_w):
     assert subject19_low_w[2] <= 13.0
+
+
+LIMIT_W, RESERVE_LIMIT, KNEE_LIMIT = 0.1, 32.0, 13.0
+
+
+@needs_shared
+@pytest.mark.shared
+def test_subject19_limits_meet_issue_7_targets(subject19):
+    """--reserve-weight 0.1 --reserve-limit 32 --knee-limit 13 (hard bounds of the QP): at most 19
+    muscles touch a >= 0.99, every reserve within 32 Nm and both knees' axial JRF, computed from
+    the muscle forces by joint_reaction, within 13 BW; the activation dynamics hold (README)."""
+    from exojax.muscles.recruitment import muscle_recruitment
+    from exojax.studies.study import knee_jrf
+    sub, grf, tau, _ = subject19
+    so = muscle_recruitment(sub, tau, method="dynamic", reserve_weight=LIMIT_W, shank_external=grf.force,
+                            reserve_limit=RESERVE_LIMIT, knee_limit=KNEE_LIMIT)
+    a = np.asarray(so.activation)
+    r = {"recruitment": so, "grf": grf, "exo": None}
+    knees = [-float(np.min(knee_jrf(sub, r, s))) / sub.body_weight for s in "lr"]
+    assert int(np.sum(a.max(0) >= 0.99)) <= 19
+    assert np.abs(np.asarray(so.residual)).max() <= RESERVE_LIMIT * (1 + 1e-6)
+    assert max(knees) <= KNEE_LIMIT * (1 + 1e-6), knees
+    rise, fall = violation(a, S19_DT)
+    assert max(rise.max(), fall.max()) < 1e-12
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--recruitment", "dynamic", "--knee-limit", "0"], "--knee-limit: limit must be a positive number of body weights, got 0.0"),
+    (["--reserve-limit", "30"], "--reserve-limit: limits are constraints of the dynamic recruitment: give --recruitment dynamic"),
+    (["--case", "noexo", "--recruitment", "dynamic", "--reserve-limit", "1"], "--reserve-limit: case noexo: no recruitment keeps a reserve torque within 1: "),
+])
+def test_bad_or_unreachable_limits_are_one_line(capsys, tmp_path, argv, message):
+    """Invalid limits are refused before computing; limits no recruitment can meet (the interior
+    point ends infeasible) name the option and the case: exit 2, nothing written."""
+    from exojax.cli import main
+    code = main(["run", *argv, "--out", str(tmp_path / "out")])
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("exojax: error:")]
+    assert code == 2 and len(err) == 1 and err[0].startswith("exojax: error: " + message), err
+    assert not (tmp_path / "out").exists()
 
 
 def test_bad_recruitment_method_is_one_line(capsys, tmp_path):

@@ -118,7 +118,7 @@ class _Recorded(Exception):
 @pytest.mark.parametrize("where", ["objectives", "sweep"])
 def test_optimize_and_sweep_recruit_with_the_studys_weights(default, monkeypatch, where):
     """exojax optimize's objective and exojax sweep's case function pass the Study's reserve and
-    knee weights to the recruitment, with the GRF plus each tibia strap's force on the human as
+    knee weights and limits to the recruitment (through Study.recruit), with the GRF plus each tibia strap's force on the human as
     the shank's external force (traced with jax.eval_shape: nothing is computed)."""
     import importlib
 
@@ -132,11 +132,11 @@ def test_optimize_and_sweep_recruit_with_the_studys_weights(default, monkeypatch
     def record(sub, tau, *args, **kw):
         seen.update(kw, tau=tau)
         raise _Recorded
-    monkeypatch.setattr(mod, "muscle_recruitment", record)
+    monkeypatch.setattr(importlib.import_module("exojax.studies.study"), "muscle_recruitment", record)
     sub = default[0]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        study = Study(sub, 0.001, reserve_weight=2.0, knee_weight=5.0)
+        study = Study(sub, 0.001, reserve_weight=2.0, knee_weight=5.0, reserve_limit=40.0, knee_limit=12.0)
     if where == "objectives":
         f = mod.design_objective(study, "mac", frames=slice(0, 50))
     else:
@@ -144,6 +144,7 @@ def test_optimize_and_sweep_recruit_with_the_studys_weights(default, monkeypatch
     with pytest.raises(_Recorded):
         jax.eval_shape(f, default_design())
     assert seen["reserve_weight"] == 2.0 and seen["knee_weight"] == 5.0
+    assert seen["reserve_limit"] == 40.0 and seen["knee_limit"] == 12.0
     assert seen["shank_external"].shape == (seen["tau"].shape[0], 2, 3)
     # the external force is the GRF and the strap of the same leg (r, l)
     from exojax.exo.hybrid import shank_external

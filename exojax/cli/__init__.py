@@ -59,11 +59,23 @@ def add_recruitment_options(p):
     p.add_argument("--knee-weight", type=finite, default=0.0,
                    help="adds this x (axial knee joint reaction force / body weight)^2 per knee to the "
                         "recruitment cost, as Moco's MocoJointReactionGoal (default 0: the paper's cost)")
+    p.add_argument("--reserve-limit", type=finite, metavar="NM",
+                   help="dynamic recruitment: every reserve torque within this many Nm on every frame "
+                        "(a constraint of the QP, as a Moco path constraint)")
+    p.add_argument("--knee-limit", type=finite, metavar="BW",
+                   help="dynamic recruitment: each knee's axial joint reaction force within this many "
+                        "body weights on every frame (a constraint of the QP)")
+
+
+def recruitment_options(args):
+    """The recruitment options as Study (and sweep Setup / optimize Settings) keyword arguments."""
+    return {"recruitment": args.recruitment, "reserve_weight": args.reserve_weight, "knee_weight": args.knee_weight,
+            "reserve_limit": args.reserve_limit, "knee_limit": args.knee_limit}
 
 
 def check_recruitment_options(args):
     from exojax.muscles.recruitment import check_options
-    check_options(args.recruitment, args.reserve_weight, args.knee_weight)
+    check_options(args.recruitment, args.reserve_weight, args.knee_weight, args.reserve_limit, args.knee_limit)
 
 
 def check_human_options(args):

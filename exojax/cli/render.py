@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from exojax.cli import add_recruitment_options, check_recruitment_options, finite
+from exojax.cli import add_recruitment_options, check_recruitment_options, finite, recruitment_options
 from exojax.errors import InputError
 from exojax.studies import CASES
 
@@ -62,8 +62,7 @@ def main(args):
     exo = args.case != "noexo"
     subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt,
                       lead_in=args.lead_in if exo else 0.0)
-    study = Study(subject, args.dt, not args.no_force_velocity, recruitment=args.recruitment,
-                  reserve_weight=args.reserve_weight, knee_weight=args.knee_weight)
+    study = Study(subject, args.dt, not args.no_force_velocity, **recruitment_options(args))
     progress(f"case {args.case}" + (" (hybrid simulation)" if exo else ""))
     result = study.run(args.case, design, str(args.design) if args.design else None)
     frames = render.case_frames(study, args.case, design, result)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from exojax.cli import add_recruitment_options, check_recruitment_options, finite
+from exojax.cli import add_recruitment_options, check_recruitment_options, finite, recruitment_options
 from exojax.errors import InputError
 from exojax.studies import CASES
 
@@ -47,8 +47,7 @@ def main(args):
     subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt,
                       lead_in=args.lead_in if exo_cases else 0.0)
     from exojax.studies.study import Study
-    study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf, args.recruitment,
-                  args.reserve_weight, args.knee_weight)
+    study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf, **recruitment_options(args))
     source = str(args.design) if args.design else None
     threads = study.prefetch(cases, design, source)
     results = {}
@@ -66,6 +65,7 @@ def main(args):
                    "grf": "measured" if args.use_measured_grf else "predicted"},
         "design": str(args.design) if args.design else "paper defaults",
         "static_optimization": {"weight": args.reserve_weight, "knee_weight": args.knee_weight,
+                                "reserve_limit_nm": args.reserve_limit, "knee_limit_bw": args.knee_limit,
                                 "force_velocity": not args.no_force_velocity,
                                 "method": args.recruitment,
                                 "coordinates": [subject.human.coords[i - 6] for i in subject.so_coords]},

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from exojax.cli import add_recruitment_options, check_recruitment_options
+from exojax.cli import add_recruitment_options, check_recruitment_options, recruitment_options
 from exojax.errors import InputError
 from exojax.exo.controllers import CONTROLLERS
 from exojax.studies.sweep_spec import DESIGN_LIMIT, SAMPLINGS
@@ -66,8 +66,7 @@ def main(args):
     if args.out.exists() and not args.out.is_dir():
         raise InputError(args.out, "exists and is not a directory")
     setup = Setup(_abs(args.motion), _abs(args.grf), args.mass, _abs(args.model), args.cutoff, args.dt,
-                  args.lead_in, not args.no_force_velocity, overrides, args.objective, args.recruitment,
-                  args.reserve_weight, args.knee_weight)
+                  args.lead_in, not args.no_force_velocity, overrides, args.objective, **recruitment_options(args))
     check_manifest(args.out, identity(spec, setup, controllers), args.chunk)
     progress(f"sweep: {spec.n_designs} designs x {len(controllers)} controller(s) -> {args.out}")
     stats, table = run_sweep(args.out, spec, setup, controllers, case_summary, args.chunk, args.ray_address)

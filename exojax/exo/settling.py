@@ -57,6 +57,7 @@ def periodicity_error(exo, human_q):
     """How far the exo is from periodic over the reported cycle: the change between its first and
     last frame of the exo's deviation from the human joint angles it follows (max over joints, rad)
     and of the strap forces (max, N). human_q: (T, 6) those human angles (Inputs.exo_q)."""
-    dev = exo.q - human_q
-    return {"exo_deviation_rad": float(jnp.max(jnp.abs(dev[-1] - dev[0]))),
-            "strap_force_n": float(jnp.max(jnp.abs(exo.strap[-1] - exo.strap[0])))}
+    dev = np.asarray(exo.q) - np.asarray(human_q)
+    strap = np.asarray(exo.strap)
+    return {"exo_deviation_rad": float(np.max(np.abs(dev[-1] - dev[0]))),
+            "strap_force_n": float(np.max(np.abs(strap[-1] - strap[0])))}

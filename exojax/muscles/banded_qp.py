@@ -4,6 +4,10 @@
                                    p_n x_{n+1} - x_n <= p_n - 1    (activation: rise bound)
                                    x_n - q_n x_{n+1} <= 0          (deactivation: fall bound)
 
+optionally with general rows on frames (``Rows``): E_t a_t <= h_t, a_t = (1 - theta_t) x_n + theta_t x_{n+1}
+the frame's activation (e.g. limits on reserve torques or on a joint reaction force); the
+interior point then starts infeasible in those rows (slack s > 0, primal residual Gx + s - h).
+
 x is (N, M): N mesh nodes, M muscles. Q is symmetric block tridiagonal with M x M blocks
 (``diag`` (N, M, M), ``off`` (N-1, M, M) = Q[n, n+1]); the rate bounds couple node n to n+1 per
 muscle, so the Newton matrix Q + G^T diag(z/s) G keeps that structure. It is solved by a block
@@ -18,12 +22,30 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from exojax.muscles.activation_dynamics import Mesh, to_frames, to_nodes
+
 MU_MIN = 1e-14   # floor on the centering target, relative to the starting gap
 
 
 class Band(NamedTuple):
     diag: jax.Array   # (N, M, M)
     off: jax.Array    # (N-1, M, M), block (n, n+1)
+
+
+class Rows(NamedTuple):
+    """General constraint rows E_t a_t <= h_t on the frames of ``mesh``."""
+    mesh: Mesh
+    E: jax.Array   # (T, K, M)
+    h: jax.Array   # (T, K)
+
+
+def frame_band(mesh, blocks):
+    """The band of sum_t a_t.blocks_t a_t in the node values x ((T, M, M) blocks, a_t on mesh)."""
+    th = jnp.asarray(mesh.theta)[:, None, None]
+    N, M = len(mesh.frames), blocks.shape[-1]
+    diag = jnp.zeros((N, M, M)).at[mesh.node].add((1 - th) ** 2 * blocks).at[mesh.node + 1].add(th ** 2 * blocks)
+    off = jnp.zeros((N - 1, M, M)).at[mesh.node].add(th * (1 - th) * blocks)
+    return Band(diag, off)
 
 
 def spd_inverse(A):
@@ -90,36 +112,47 @@ def band_solve(fac, r):
     return jnp.concatenate([x, y[-1:]]) * dsc
 
 
-# --- constraint operator G (box and rate rows), structured -----------------
+# --- constraint operator G (box, rate and frame rows), structured -----------
 
-def g_apply(x, p, q):
-    """G x as the tuple (lo, hi, rise, fall) of constraint rows; p, q (N-1,)."""
-    return (-x, x, p[:, None] * x[1:] - x[:-1], x[:-1] - q[:, None] * x[1:])
+def g_apply(x, p, q, rows=None):
+    """G x as the tuple (lo, hi, rise, fall[, frame rows]) of constraint rows; p, q (N-1,)."""
+    out = (-x, x, p[:, None] * x[1:] - x[:-1], x[:-1] - q[:, None] * x[1:])
+    if rows is None:
+        return out
+    return out + (jnp.einsum("tkm,tm->tk", rows.E, to_frames(rows.mesh, x)),)
 
 
-def gt_apply(v, p, q):
-    lo, hi, r, f = v
+def gt_apply(v, p, q, rows=None):
+    lo, hi, r, f = v[:4]
     out = hi - lo
     out = out.at[:-1].add(f - r)
-    return out.at[1:].add(p[:, None] * r - q[:, None] * f)
+    out = out.at[1:].add(p[:, None] * r - q[:, None] * f)
+    if rows is None:
+        return out
+    return out + to_nodes(rows.mesh, jnp.einsum("tkm,tk->tm", rows.E, v[4]))
 
 
-def g_rhs(p, q, M):
+def g_rhs(p, q, M, rows=None):
     """h: the right-hand sides of the constraint rows."""
     N = p.shape[0] + 1
-    return (jnp.zeros((N, M)), jnp.ones((N, M)), jnp.broadcast_to((p - 1.0)[:, None], (N - 1, M)),
-            jnp.zeros((N - 1, M)))
+    h = (jnp.zeros((N, M)), jnp.ones((N, M)), jnp.broadcast_to((p - 1.0)[:, None], (N - 1, M)),
+         jnp.zeros((N - 1, M)))
+    return h if rows is None else h + (rows.h,)
 
 
-def newton_matrix(Q, sig, p, q):
+def newton_matrix(Q, sig, p, q, rows=None):
     """Q + G^T diag(sig) G; sig as the tuple of row weights."""
-    lo, hi, r, f = sig
+    lo, hi, r, f = sig[:4]
     d = lo + hi
     d = d.at[:-1].add(r + f)
     d = d.at[1:].add(p[:, None] ** 2 * r + q[:, None] ** 2 * f)
     M = d.shape[1]
     eye = jnp.eye(M)
-    return Band(Q.diag + d[:, :, None] * eye, Q.off - (p[:, None] * r + q[:, None] * f)[:, :, None] * eye)
+    H = Band(Q.diag + d[:, :, None] * eye, Q.off - (p[:, None] * r + q[:, None] * f)[:, :, None] * eye)
+    if rows is None:
+        return H
+    F = frame_band(rows.mesh, jnp.einsum("tkm,tk,tkn->tmn", rows.E, sig[4], rows.E))
+    return Band(H.diag + F.diag, H.off + F.off)
 
 
 def tmap(f, *xs):
@@ -135,27 +168,32 @@ def _to_boundary(x, dx, frac=0.995):
     return jnp.minimum(1.0, frac * jnp.min(jnp.stack(r)))
 
 
-def solve(Q, g, p, q, iters=40):
+def solve(Q, g, p, q, iters=40, rows=None):
     """Interior-point solution x (N, M) and the final (s, z) of the banded QP above."""
     N, M = g.shape
-    h = g_rhs(p, q, M)
+    h = g_rhs(p, q, M, rows)
     x = jnp.full((N, M), 0.5)
-    s = tmap(lambda hh, gx: hh - gx, h, g_apply(x, p, q))   # strictly feasible start
+    # strictly feasible in the box and rate rows; the frame rows start at slack >= 1
+    s = tmap(lambda hh, gx: hh - gx, h, g_apply(x, p, q, rows))
+    if rows is not None:
+        s = s[:4] + (jnp.maximum(s[4], 1.0),)
     grad = band_matvec(Q, x) + g
     k = 1.0 + jnp.max(jnp.abs(grad))
     z = tmap(lambda si: jnp.full_like(si, k), s)
-    ncon = 2 * N * M + 2 * (N - 1) * M
+    ncon = sum(si.size for si in s)
     mu0 = _dot(s, z) / ncon
 
     def it(_, state):
         x, s, z = state
-        rd = band_matvec(Q, x) + g + gt_apply(z, p, q)
+        rd = band_matvec(Q, x) + g + gt_apply(z, p, q, rows)
+        rp = tmap(lambda gx, ss, hh: gx + ss - hh, g_apply(x, p, q, rows), s, h)
         mu = _dot(s, z) / ncon
-        fac = band_factor(newton_matrix(Q, tmap(jnp.divide, z, s), p, q))
+        fac = band_factor(newton_matrix(Q, tmap(jnp.divide, z, s), p, q, rows))
 
         def direction(rc):
-            dx = band_solve(fac, -rd + gt_apply(tmap(jnp.divide, rc, s), p, q))
-            ds = tmap(jnp.negative, g_apply(dx, p, q))
+            dx = band_solve(fac, -rd + gt_apply(tmap(lambda c, zz, r, ss: (c - zz * r) / ss, rc, z, rp, s), p, q,
+                                                rows))
+            ds = tmap(lambda r, gd: -r - gd, rp, g_apply(dx, p, q, rows))
             dz = tmap(lambda r, zz, d, ss: (-r - zz * d) / ss, rc, z, ds, s)
             return dx, ds, dz
 

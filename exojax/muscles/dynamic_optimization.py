@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from exojax.muscles import banded_qp as bq
 from exojax.muscles.activation_dynamics import (
@@ -43,68 +44,93 @@ from exojax.muscles.static_optimization import FMAX_FLOOR, Recruitment
 
 
 def _qp(mesh, B, d, w):
-    """Q (band) and g with 1/2 x.Qx + g.x = 1/2 sum_t (|a_t|^2 + w |d_t - B_t a_t|^2) + const."""
+    """Q (band) and g with 1/2 x.Qx + g.x = 1/2 sum_t (|a_t|^2 + sum_j w_j (d_t - B_t a_t)_j^2) + const;
+    w: a scalar or one weight per row j."""
     M = B.shape[-1]
-    Qt = jnp.eye(M) + w * jnp.einsum("tjm,tjk->tmk", B, B)
-    th = jnp.asarray(mesh.theta)[:, None, None]
-    N = len(mesh.frames)
-    diag = jnp.zeros((N, M, M)).at[mesh.node].add((1 - th) ** 2 * Qt).at[mesh.node + 1].add(th ** 2 * Qt)
-    off = jnp.zeros((N - 1, M, M)).at[mesh.node].add(th * (1 - th) * Qt)
-    return bq.Band(diag, off), -w * to_nodes(mesh, jnp.einsum("tjm,tj->tm", B, d))
+    wB = B * jnp.broadcast_to(w, B.shape[1])[:, None]
+    Qt = jnp.eye(M) + jnp.einsum("tjm,tjk->tmk", wB, B)
+    return bq.frame_band(mesh, Qt), -to_nodes(mesh, jnp.einsum("tjm,tj->tm", wB, d))
 
 
 def _half_grad(mesh, x, B, d, w):
     """Q x + g, matrix free (differentiable in B, d, w)."""
     a = to_frames(mesh, x)
-    return to_nodes(mesh, a - w * jnp.einsum("tjm,tj->tm", B, d - jnp.einsum("tjm,tm->tj", B, a)))
+    wres = jnp.broadcast_to(w, B.shape[1]) * (d - jnp.einsum("tjm,tm->tj", B, a))
+    return to_nodes(mesh, a - jnp.einsum("tjm,tj->tm", B, wres))
 
 
 KAPPA = 1e5   # active-constraint penalty of the derivative's Newton matrix, relative to diag(Q)
 
 
-def _row_weights(Q):
-    """KAPPA x the diagonal of Q of each constraint row's variables (lo, hi, rise, fall)."""
+def _row_weights(Q, rows=None):
+    """KAPPA x the diagonal of Q of each constraint row's variables (lo, hi, rise, fall; a frame
+    row: the larger of its two nodes', over its squared coefficient norm)."""
     dq = jnp.einsum("nii->ni", Q.diag)
     pair = jnp.maximum(dq[:-1], dq[1:])
-    return tuple(KAPPA * sc for sc in (dq, dq, pair, pair))
+    out = tuple(KAPPA * sc for sc in (dq, dq, pair, pair))
+    if rows is None:
+        return out
+    node = jnp.asarray(rows.mesh.node)
+    top = jnp.maximum(jnp.max(dq[node], -1), jnp.max(dq[node + 1], -1))[:, None]
+    return out + (KAPPA * top / jnp.maximum(jnp.sum(rows.E ** 2, -1), 1e-30),)
 
 
-def _polish(Q, g, p, q, x_ipm, s, z, rounds=3, steps=4):
+def _polish(Q, g, p, q, x_ipm, s, z, rows=None, rounds=3, steps=4):
     """Primal-dual active-set rounds from the interior-point iterate: A = {lam + K (Gx - h) > 0},
-    each round a few augmented-Lagrangian solves on A. Returns x and the factor of the last A."""
-    h = bq.g_rhs(p, q, x_ipm.shape[1])
-    kappa = _row_weights(Q)
+    each round a few augmented-Lagrangian solves on A. Returns x, the factor of the last A, its
+    row weights and the multipliers."""
+    h = bq.g_rhs(p, q, x_ipm.shape[1], rows)
+    kappa = _row_weights(Q, rows)
     act = tuple(zz > ss for zz, ss in zip(z, s))
     lam = tuple(jnp.where(a, zz, 0.0) for a, zz in zip(act, z))
     x = x_ipm
     for _ in range(rounds):
         kw = tuple(jnp.where(a, k, 0.0) for a, k in zip(act, kappa))
-        fac = bq.band_factor(bq.newton_matrix(Q, kw, p, q))
+        fac = bq.band_factor(bq.newton_matrix(Q, kw, p, q, rows))
         for _ in range(steps):
-            rhs = -g + bq.gt_apply(tuple(k * hh - lm for k, hh, lm in zip(kw, h, lam)), p, q)
+            rhs = -g + bq.gt_apply(tuple(k * hh - lm for k, hh, lm in zip(kw, h, lam)), p, q, rows)
             x = bq.band_solve(fac, rhs)
-            lam = tuple(lm + k * (gx - hh) for lm, k, gx, hh in zip(lam, kw, bq.g_apply(x, p, q), h))
-        act = tuple(lm + k * (gx - hh) > 0 for lm, k, gx, hh in zip(lam, kappa, bq.g_apply(x, p, q), h))
+            lam = tuple(lm + k * (gx - hh) for lm, k, gx, hh in zip(lam, kw, bq.g_apply(x, p, q, rows), h))
+        act = tuple(lm + k * (gx - hh) > 0 for lm, k, gx, hh in zip(lam, kappa, bq.g_apply(x, p, q, rows), h))
         lam = tuple(jnp.where(a, lm, 0.0) for a, lm in zip(act, lam))
-    worst = jnp.max(jnp.stack([jnp.max(gx - hh) for gx, hh in zip(bq.g_apply(x, p, q), h)]))
+    worst = jnp.max(jnp.stack([jnp.max(gx - hh) for gx, hh in zip(bq.g_apply(x, p, q, rows), h)]))
     ok = jnp.all(jnp.isfinite(x)) & (worst < 1e-9)
-    return jnp.clip(jnp.where(ok, x, x_ipm), 0.0, 1.0), fac, kw
+    lam = tuple(jnp.where(ok, lm, jnp.where(zz > ss, zz, 0.0)) for lm, zz, ss in zip(lam, z, s))
+    return jnp.clip(jnp.where(ok, x, x_ipm), 0.0, 1.0), fac, kw, lam
 
 
-def _tangent(fac, kw, p, q, dr, steps=4):
-    """dx of min 1/2 dx.Q dx + dr.dx s.t. G_A dx = 0 (augmented Lagrangian on the factor of A)."""
+def _tangent(fac, kw, p, q, dr, dc=None, rows=None, steps=4):
+    """dx of min 1/2 dx.Q dx + dr.dx s.t. G_A dx + dc_A = 0 (augmented Lagrangian on the factor of
+    A); dc: the frame rows' change (the box and rate rows do not depend on the inputs)."""
     mu = tuple(jnp.zeros_like(k) for k in kw)
+    dc = tuple(jnp.zeros_like(k) for k in kw[:4]) + (() if rows is None else (dc,))
     for _ in range(steps):
-        dx = -bq.band_solve(fac, dr + bq.gt_apply(mu, p, q))
-        mu = tuple(m + k * gx for m, k, gx in zip(mu, kw, bq.g_apply(dx, p, q)))
+        dx = -bq.band_solve(fac, dr + bq.gt_apply(tuple(m + k * c for m, k, c in zip(mu, kw, dc)), p, q, rows))
+        mu = tuple(m + k * (gx + c) for m, k, gx, c in zip(mu, kw, bq.g_apply(dx, p, q, rows), dc))
     return dx
 
 
-def recruit_dynamic(tau, R, fmax, fp, mesh, w=100.0, iters=30, tau_act=TAU_ACT, tau_deact=TAU_DEACT):
+def limit_rows(mesh, B, d, limit):
+    """Rows |d_j - B_j a| <= limit_j (every frame; limit (J,), inf: none) as bq.Rows, scaled by
+    the limit; None if no limit is finite. The finite pattern must be concrete (it sets shapes)."""
+    lim = np.asarray(limit, dtype=float)
+    keep = np.flatnonzero(np.isfinite(lim))
+    if keep.size == 0:
+        return None
+    L = jnp.asarray(lim[keep])
+    E = B[:, keep] / L[:, None]
+    e = d[:, keep] / L
+    return bq.Rows(mesh, jnp.concatenate([E, -E], 1), jnp.concatenate([e + 1.0, 1.0 - e], 1))
+
+
+def recruit_dynamic(tau, R, fmax, fp, mesh, w=100.0, iters=30, tau_act=TAU_ACT, tau_deact=TAU_DEACT,
+                    limit=None):
     """Dynamic recruitment of one group of muscles over a trajectory.
 
     tau (T, J), R (T, J, M), fmax (T, M) active capacity, fp (T, M) passive force; mesh from
-    activation_dynamics.make_mesh(T, dt). Differentiable w.r.t. tau, R, fmax, fp, w; vmaps.
+    activation_dynamics.make_mesh(T, dt). w: the residual weight, a scalar or one per row of tau.
+    limit: None, or (J,) bounds on each row's |residual| on every frame (inf: none; a concrete
+    array): hard constraints of the QP. Differentiable w.r.t. tau, R, fmax, fp, w; vmaps.
     Returns a Recruitment with (T, ...) fields (cost per frame).
     """
     fmax = jnp.maximum(fmax, FMAX_FLOOR)
@@ -113,10 +139,18 @@ def recruit_dynamic(tau, R, fmax, fp, mesh, w=100.0, iters=30, tau_act=TAU_ACT, 
     p, q = rate_coefficients(mesh, tau_act, tau_deact)
     Bs, ds, ws = jax.lax.stop_gradient((B, d, w))
     Q, g = _qp(mesh, Bs, ds, ws)
-    x, s, z = bq.solve(Q, g, p, q, iters)
-    x, fac, kw = jax.lax.stop_gradient(_polish(Q, g, p, q, x, s, z))
+    rows_s = None if limit is None else limit_rows(mesh, Bs, ds, limit)
+    x, s, z = bq.solve(Q, g, p, q, iters, rows_s)
+    x, fac, kw, lam = jax.lax.stop_gradient(_polish(Q, g, p, q, x, s, z, rows_s))
     r = _half_grad(mesh, x, B, d, w)
-    a = to_frames(mesh, x + _tangent(fac, kw, p, q, r - jax.lax.stop_gradient(r)))
+    dc = None
+    if rows_s is not None:    # the frame rows move with the inputs: their multipliers and change
+        rows = limit_rows(mesh, B, d, limit)
+        r = r + to_nodes(mesh, jnp.einsum("tkm,tk->tm", rows.E, lam[4]))
+        c = jnp.einsum("tkm,tm->tk", rows.E, to_frames(mesh, x)) - rows.h
+        dc = c - jax.lax.stop_gradient(c)
+    a = to_frames(mesh, x + _tangent(fac, kw, p, q, r - jax.lax.stop_gradient(r), dc, rows_s))
     force = a * fmax + fp
     res = tau - jnp.einsum("tjm,tm->tj", R, force)
-    return Recruitment(a, force, res, jnp.sum(a * a, -1) + w * jnp.sum(res * res, -1))
+    cost = jnp.sum(a * a, -1) + jnp.sum(jnp.broadcast_to(w, res.shape[1]) * res * res, -1)
+    return Recruitment(a, force, res, cost)

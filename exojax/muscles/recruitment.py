@@ -68,12 +68,14 @@ def compliant_muscles(params, ratio=None):
     return params.LT / params.L0 >= (COMPLIANT_RATIO if ratio is None else ratio)
 
 
-def _grouped(groups, tau, R, fmax, fp, solve):
-    """Solve each group (vmapped) and scatter back to (T, M) / (T, J)."""
+def _grouped(groups, tau, R, fmax, fp, solve, w=1.0):
+    """Solve each group (vmapped) and scatter back to (T, M) / (T, J); solve(tau, R, fmax, fp,
+    w) gets the group's rows' weights (w: a scalar or one per row of tau)."""
     gm, gc = jnp.asarray(groups.muscles), jnp.asarray(groups.coords)
     tg = jax.vmap(lambda c: jnp.take(tau, c, axis=1, mode="fill", fill_value=0.0))(gc)
     Rg = jax.vmap(lambda c, m: jnp.take(jnp.take(R, c, axis=1, mode="fill", fill_value=0.0), m, axis=2))(gc, gm)
-    out = jax.vmap(solve)(tg, Rg, fmax[:, gm].transpose(1, 0, 2), fp[:, gm].transpose(1, 0, 2))
+    wg = jax.vmap(lambda c: jnp.take(jnp.broadcast_to(w, tau.shape[1]), c, mode="fill", fill_value=1.0))(gc)
+    out = jax.vmap(solve)(tg, Rg, fmax[:, gm].transpose(1, 0, 2), fp[:, gm].transpose(1, 0, 2), wg)
     T, M, J = tau.shape[0], fmax.shape[1], tau.shape[1]
     a = jnp.zeros((T, M)).at[:, gm.reshape(-1)].set(out.activation.transpose(1, 0, 2).reshape(T, -1))
     f = jnp.zeros((T, M)).at[:, gm.reshape(-1)].set(out.force.transpose(1, 0, 2).reshape(T, -1))
@@ -81,24 +83,45 @@ def _grouped(groups, tau, R, fmax, fp, solve):
     return type(out)(a, f, res, jnp.sum(out.cost, axis=0))
 
 
+def _group_limit(groups, limit):
+    """The per-row |residual| limits (a tuple over the rows of tau, inf: none) as one tuple over
+    a group's rows (padding: none); every group has the same pattern of rows."""
+    if limit is None:
+        return None
+    lim = np.append(np.asarray(limit, dtype=float), np.inf)
+    gc = np.minimum(np.asarray(groups.coords), len(lim) - 1)
+    per = lim[gc]
+    if not np.all(per == per[0]):
+        raise ValueError("recruitment limits differ between the groups' rows")
+    return tuple(per[0])
+
+
+def _dynamic_solve(mesh, iters, limit):
+    return lambda t, r, fm, p, wr: recruit_dynamic(t, r, fm, p, mesh, wr, iters, limit=limit)
+
+
 def dynamic_recruitment(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, compliant=None,
-                        force_velocity=True, w=100.0, iters=30):
+                        force_velocity=True, w=100.0, iters=30, limit=None):
     """Dynamic recruitment (see the module docstring) on arrays: tau (T, J), R (T, J, M),
     fiso (T, M) rigid-tendon F0 FL, fp (T, M) rigid-tendon passive force, l_mt / v_mt (T, M)
-    muscle-tendon length and velocity; compliant (M,) bool or None for rigid tendons."""
+    muscle-tendon length and velocity; compliant (M,) bool or None for rigid tendons. w: a
+    scalar or (J,) row weights; limit: None or a tuple of bounds on the |residual| of each row of
+    a group (inf: none; _group_limit), hard constraints of every solve."""
     fmax, fp = dynamic_capacity(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, compliant,
-                                force_velocity, w, iters)
-    return _grouped(groups, tau, R, fmax, fp, lambda t, r, fm, p: recruit_dynamic(t, r, fm, p, mesh, w, iters))
+                                force_velocity, w, iters, limit)
+    return _grouped(groups, tau, R, fmax, fp, _dynamic_solve(mesh, iters, limit), w)
 
 
 def dynamic_capacity(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, compliant=None,
-                     force_velocity=True, w=100.0, iters=30):
+                     force_velocity=True, w=100.0, iters=30, limit=None):
     """(fmax, fp) (T, M): the active capacity and passive force the dynamic recruitment's final
     solve uses (compliant: from the tendon forces of a first solve with the isometric capacity)."""
     if compliant is None:
         fmax = capacity(params, *fibre_state(params, l_mt, v_mt), force_velocity)[0] if force_velocity else fiso
         return fmax, fp
-    first = _grouped(groups, tau, R, fiso, fp, lambda t, r, fm, p: recruit_dynamic(t, r, fm, p, mesh, w, iters))
+    # the first solve only estimates the tendon forces: without the limits, which its isometric
+    # capacity would meet differently (the final solve's capacity is then the unlimited one's)
+    first = _grouped(groups, tau, R, fiso, fp, _dynamic_solve(mesh, iters, None), w)
     l_m, v_m = fibre_state(params, l_mt, v_mt, first.force, dt, compliant)
     return capacity(params, l_m, v_m, force_velocity)
 
@@ -107,12 +130,13 @@ def static_recruitment(tau, R, fmax, fp, groups, w=100.0, iters=30, chunk=None):
     """Static optimization on arrays, each group (leg) solved on its own: the same optimum as
     the whole problem (the cost separates), at about half the time. chunk: frames solved at a
     time (static_optimization.recruit)."""
-    return _grouped(groups, tau, R, fmax, fp, lambda t, r, fm, p: recruit(t, r, fm, p, w, iters, chunk))
+    return _grouped(groups, tau, R, fmax, fp, lambda t, r, fm, p, _: recruit(t, r, fm, p, w, iters, chunk))
 
 
 _static_jit = stored_jit(static_recruitment, "static_recruitment", static_argnames=("iters", "chunk"))
-_dynamic_jit = stored_jit(dynamic_recruitment, "dynamic_recruitment", static_argnames=("force_velocity", "iters"))
-_capacity_jit = jax.jit(dynamic_capacity, static_argnames=("force_velocity", "iters"))
+_dynamic_jit = stored_jit(dynamic_recruitment, "dynamic_recruitment",
+                          static_argnames=("force_velocity", "iters", "limit"))
+_capacity_jit = jax.jit(dynamic_capacity, static_argnames=("force_velocity", "iters", "limit"))
 
 
 def check_method(method):
@@ -121,13 +145,20 @@ def check_method(method):
         raise InputError("--recruitment", f"unknown method '{method}' (choose from {', '.join(METHODS)})")
 
 
-def check_options(method, reserve_weight=100.0, knee_weight=0.0):
+def check_options(method, reserve_weight=100.0, knee_weight=0.0, reserve_limit=None, knee_limit=None):
     """InputError (named by the command-line option) unless the recruitment options are valid."""
     check_method(method)
     if not reserve_weight > 0:
         raise InputError("--reserve-weight", f"reserve weight must be positive, got {reserve_weight}")
     if not knee_weight >= 0:
         raise InputError("--knee-weight", f"knee weight must be >= 0, got {knee_weight}")
+    for name, v, unit in (("--reserve-limit", reserve_limit, "Nm"), ("--knee-limit", knee_limit, "body weights")):
+        if v is None:
+            continue
+        if not (np.isfinite(v) and v > 0):
+            raise InputError(name, f"limit must be a positive number of {unit}, got {v}")
+        if method != "dynamic":
+            raise InputError(name, "limits are constraints of the dynamic recruitment: give --recruitment dynamic")
 
 
 def _arrays(subject, cyc, method, tendon, mesh, force_velocity):
@@ -151,7 +182,7 @@ def _arrays(subject, cyc, method, tendon, mesh, force_velocity):
 
 def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="static",
                        tendon="compliant", mesh=MESH, chunk=None, reserve_weight=100.0, knee_weight=0.0,
-                       shank_external=None):
+                       shank_external=None, reserve_limit=None, knee_limit=None):
     """Recruitment over the moving leg coordinates (both legs, all 80 muscles), on the reported
     cycle (or the track ``frames`` slice); tau has one row per frame.
 
@@ -165,21 +196,52 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     of optimal force 1 Nm correspond to w = 1). knee_weight (a float): adds knee_weight (F / BW)^2 per
     frame and knee, F the axial knee joint reaction force (a joint-load term, as Moco's
     MocoJointReactionGoal; 0: the paper's cost); shank_external (T, 2, 3): the other external
-    forces on each shank and foot (GRF, tibia strap; legs r, l), needed when knee_weight > 0.
+    forces on each shank and foot (GRF, tibia strap; legs r, l), needed when knee_weight > 0 or
+    knee_limit is given. reserve_limit (Nm) and knee_limit (body weights), dynamic only: hard
+    bounds on every reserve torque and on each knee's |axial JRF| on every frame (constraints
+    of the QP, as Moco's path constraints); check_limits tells whether they were met.
     """
     cyc = subject.cycle if frames is None else frames
     x = _arrays(subject, cyc, method, tendon, mesh, force_velocity)
     tau, w = tau[:, subject.so_coords], jnp.asarray(reserve_weight, dtype=float)
     J = tau.shape[1]
-    if knee_weight:
-        tk, Rk = knee_rows(subject, cyc, shank_external, jnp.sqrt(knee_weight / w))
+    knee = bool(knee_weight) or knee_limit is not None
+    if knee:
+        # static: rows scaled so that the scalar w gives them knee_weight; dynamic: rows in body
+        # weights with their own weight
+        scale = 1.0 if method == "dynamic" else jnp.sqrt(knee_weight / w)
+        tk, Rk = knee_rows(subject, cyc, shank_external, scale)
         tau, x["R"] = jnp.concatenate([tau, tk], 1), jnp.concatenate([x["R"], Rk], 1)
         x["groups"] = _with_knee_rows(x["groups"], J)
+        if method == "dynamic":
+            w = jnp.concatenate([jnp.full(J, w), jnp.full(2, float(knee_weight))])
+    limit = None
+    if reserve_limit is not None or knee_limit is not None:
+        none = float("inf")
+        limit = tuple([none if reserve_limit is None else float(reserve_limit)] * J
+                      + ([none if knee_limit is None else float(knee_limit)] * 2 if knee else []))
     if method == "static":
         out = _static_jit(tau, x["R"], x["fmax"], x["fp"], x["groups"], w, chunk=chunk)
     else:
-        out = _dynamic_jit(tau, **x, w=w)
-    return out._replace(residual=out.residual[:, :J]) if knee_weight else out
+        out = _dynamic_jit(tau, **x, w=w, limit=_group_limit(x["groups"], limit))
+    if limit is not None:
+        _check_limits(out.residual, limit, J, subject.track.time[cyc])
+    return out._replace(residual=out.residual[:, :J]) if knee else out
+
+
+def _check_limits(residual, limit, J, time):
+    """InputError naming the option when a concrete solution exceeds a limit: the QP had no
+    feasible point (the interior point's iterate is returned)."""
+    if isinstance(residual, jax.core.Tracer):
+        return
+    excess = np.abs(np.asarray(residual)) - np.asarray(limit)
+    bad = excess > 1e-6 * np.asarray(limit)
+    if not bad.any():
+        return
+    t, j = np.unravel_index(np.argmax(np.where(bad, excess, -np.inf)), bad.shape)
+    name, what = ("--reserve-limit", "a reserve torque") if j < J else ("--knee-limit", "the knee joint reaction force")
+    raise InputError(name, f"no recruitment keeps {what} within {limit[j]:g}: {abs(float(residual[t, j])):.4g} "
+                           f"at t = {time[t]:.3f} s (bounds: exojax.muscles.bounds)")
 
 
 def knee_rows(subject, cyc, shank_external, scale):

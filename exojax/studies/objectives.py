@@ -16,8 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from exojax.errors import InputError
-from exojax.exo.hybrid import shank_external, simulate
-from exojax.muscles.recruitment import muscle_recruitment
+from exojax.exo.hybrid import simulate
 from exojax.muscles.static_optimization import smooth_max
 from exojax.studies import constraints
 from exojax.studies.metrics import PAPER_MUSCLES
@@ -71,9 +70,7 @@ def design_objective(study, controller, kind="peak", muscles=REPORTED, limits=No
         limits = constraints.as_numbers(default_limits if limits is None else limits)
         out = simulate(design, st, inputs, controller, dt)
         cyc = jax.tree_util.tree_map(lambda x: x[start:], out)
-        so = muscle_recruitment(sub, cyc.tau, study.force_velocity, slice(start, stop), method=method,
-                                tendon=tendon, reserve_weight=study.reserve_weight, knee_weight=study.knee_weight,
-                                shank_external=shank_external(cyc.grf_force, cyc) if study.knee_weight else None)
+        so = study.recruit(cyc.tau, cyc.grf_force, cyc, slice(start, stop), method, tendon=tendon)
         a = so.activation
         groups = jnp.stack([a[:, c].max(axis=1) for c in cols.values()])          # (m, T)
         true_peak = groups.max(axis=1)

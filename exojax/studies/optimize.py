@@ -35,6 +35,8 @@ class Settings:
     recruitment: str = "static"   # muscle recruitment method (exojax.muscles.recruitment.METHODS)
     reserve_weight: float = 100.0  # the recruitment cost's w and knee-load weight (muscle_recruitment)
     knee_weight: float = 0.0
+    reserve_limit: float | None = None   # hard bounds of the dynamic recruitment (Nm, body weights)
+    knee_limit: float | None = None
     muscles: tuple = REPORTED
     steps: int = 30
     lr: float = 0.1
@@ -59,7 +61,7 @@ def check_settings(s, human_muscles=None):
     if s.objective not in OBJECTIVES:
         raise InputError("--objective", f"unknown objective '{s.objective}' (choose from {', '.join(OBJECTIVES)})")
     from exojax.muscles.recruitment import check_options
-    check_options(s.recruitment, s.reserve_weight, s.knee_weight)
+    check_options(s.recruitment, s.reserve_weight, s.knee_weight, s.reserve_limit, s.knee_limit)
     if not (isinstance(s.steps, int) and s.steps > 0):
         raise InputError("--steps", f"number of steps must be a positive integer, got {s.steps}")
     if not (np.isfinite(s.lr) and s.lr > 0):

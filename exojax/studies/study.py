@@ -1,11 +1,14 @@
 """The paper's four-case study: no exo, passive exo, MIC and MAC controllers."""
 from __future__ import annotations
 
+import math
 import warnings
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from exojax.errors import InputError
 from exojax.exo.controllers import CONTROLLERS
 from exojax.exo.design import check_fit
 from exojax.exo.hybrid import make_inputs, make_static, shank_external, simulate
@@ -27,7 +30,7 @@ class Study:
     """Everything shared by the cases of one subject: inputs, compiled simulators."""
 
     def __init__(self, subject, dt, force_velocity=True, use_measured=False, recruitment="static",
-                 reserve_weight=100.0, knee_weight=0.0):
+                 reserve_weight=100.0, knee_weight=0.0, reserve_limit=None, knee_limit=None):
         from exojax._mjx import mjx
         from exojax.exo.model import exo_mjmodel
         self.subject, self.dt = subject, dt
@@ -35,6 +38,7 @@ class Study:
         self.recruitment = recruitment   # muscle recruitment method: 'static' | 'dynamic'
         self.reserve_weight = reserve_weight   # w of the recruitment cost sum a^2 + w |C|^2
         self.knee_weight = knee_weight   # knee-load term of the cost (0: the paper's)
+        self.reserve_limit, self.knee_limit = reserve_limit, knee_limit   # hard bounds (dynamic)
         self.static = make_static(subject, mjx.put_model(exo_mjmodel()))
         self.inputs = make_inputs(subject)
         self._sim = {}
@@ -82,19 +86,21 @@ class Study:
         sub = self.subject
         user_motion = None if sub.motion.source.startswith("<") else sub.motion.source
         blame = user_motion if case == "noexo" or source is None else source
+        # outputs as numpy from here on: slicing and checks without compiling small programs
         if case == "noexo":
-            grf, tau = cycle_part(sub, human_loads(sub, use_measured=self.use_measured))
+            grf, tau = cycle_part(sub, _numpy(human_loads(sub, use_measured=self.use_measured)))
             exo = None
         else:
             check_fit(design, self.static.fit, source or "paper design")
-            out = self._simulate_case(case, design)
-            check_simulation(case, sub.track.time, out._asdict(), blame, out.q - self.inputs.exo_q)
+            out = _numpy(self._simulate_case(case, design))
+            check_simulation(case, sub.track.time, out._asdict(), blame, out.q - np.asarray(self.inputs.exo_q))
             exo = cycle_part(sub, out)
             grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
             tau = exo.tau
-        so = muscle_recruitment(sub, tau, self.force_velocity, method=self.recruitment,
-                                reserve_weight=self.reserve_weight, knee_weight=self.knee_weight,
-                                shank_external=shank_external(grf.force, exo) if self.knee_weight else None)
+        try:
+            so = self.recruit(tau, grf.force, exo)
+        except InputError as e:    # a limit no recruitment of this case's torques meets
+            raise InputError(e.source, f"case {case}: {e.problem}") from None
         check_simulation(case, sub.cycle_time, {"joint torque": tau, "GRF": grf.force,
                                                 "muscle activation": so.activation}, blame)
         result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
@@ -109,14 +115,24 @@ class Study:
         result["knee_jrf_r"] = knee_jrf(sub, result, "r")
         return result
 
+    def recruit(self, tau, grf_force, exo=None, frames=None, method=None, **options):
+        """Muscle recruitment of cycle torques with this study's options (method: override);
+        grf_force and exo (StepOut frames, None: no exo) give the shanks' external forces when
+        the knee rows need them. options: further muscle_recruitment arguments."""
+        knee = bool(self.knee_weight) or self.knee_limit is not None
+        return muscle_recruitment(self.subject, tau, self.force_velocity, frames, method or self.recruitment,
+                                  reserve_weight=self.reserve_weight, knee_weight=self.knee_weight,
+                                  reserve_limit=self.reserve_limit, knee_limit=self.knee_limit,
+                                  shank_external=shank_external(grf_force, exo) if knee else None, **options)
+
     def transient(self, design, exo):
         """The lead-in's start-up transient: the slowest strap mode's decay rate, the fraction of the
         initial transient it leaves (exp(-rate * lead-in)), and the measured periodicity error."""
-        key = tuple(float(v) for leaf in jax.tree_util.tree_leaves(design) for v in jnp.ravel(jnp.asarray(leaf)))
+        key = tuple(float(v) for leaf in jax.tree_util.tree_leaves(design) for v in np.ravel(leaf))
         if key not in self._rates:
             self._rates[key] = self._decay_rate(design)
         rate, lead = self._rates[key], self.subject.n_lead * self.dt
-        return {"lead_in_s": lead, "slowest_strap_mode_per_s": rate, "transient_left": float(jnp.exp(-rate * lead)),
+        return {"lead_in_s": lead, "slowest_strap_mode_per_s": rate, "transient_left": math.exp(-rate * lead),
                 "periodicity": periodicity_error(exo, self.inputs.exo_q[self.subject.cycle])}
 
 
@@ -126,10 +142,18 @@ def knee_jrf(subject, result, side):
     k = SIDE_INDEX[side]
     cyc = subject.cycle
     external = shank_external(result["grf"].force, result["exo"])[:, k]     # GRF and tibia strap
-    F = knee_force(jnp.asarray(tr.shank_inertial[cyc, k]), jnp.asarray(tr.shank_muscle_dir[cyc, k]),
-                   result["recruitment"].force, external)
     tibia = subject.human.body(f"tibia_{side}")
-    return axial(F, jnp.asarray(tr.xmat[cyc, tibia]))
+    return _knee_axial(tr.shank_inertial[cyc, k], tr.shank_muscle_dir[cyc, k], result["recruitment"].force,
+                       external, tr.xmat[cyc, tibia])
+
+
+@jax.jit
+def _knee_axial(shank_inertial, muscle_dir, muscle_force, external, tibia_R):
+    return axial(knee_force(shank_inertial, muscle_dir, muscle_force, external), tibia_R)
+
+
+def _numpy(tree):
+    return jax.tree_util.tree_map(np.asarray, tree)
 
 
 def run_noexo(subject, use_measured=False, force_velocity=True, recruitment="static", reserve_weight=100.0,

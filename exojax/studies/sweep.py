@@ -18,10 +18,8 @@ import numpy as np
 
 from exojax.errors import InputError
 from exojax.exo.design import stack_designs
-from exojax.exo.hybrid import shank_external
 from exojax.human.grf import GRF
 from exojax.human.subject import cycle_part
-from exojax.muscles.recruitment import muscle_recruitment
 from exojax.studies import constraints
 from exojax.studies.objectives import design_objective
 from exojax.studies.study import knee_jrf
@@ -49,6 +47,8 @@ class Setup:
     recruitment: str = "static"    # muscle recruitment method (exojax.muscles.recruitment.METHODS)
     reserve_weight: float = 100.0  # the recruitment cost's w and knee-load weight (muscle_recruitment)
     knee_weight: float = 0.0
+    reserve_limit: float | None = None   # hard bounds of the dynamic recruitment (Nm, body weights)
+    knee_limit: float | None = None
 
     def to_json(self):
         return dict(self.__dict__)
@@ -81,7 +81,8 @@ class Engine:
         sub = prepare(_path(setup.motion), _path(setup.grf), setup.mass, _path(setup.model), setup.cutoff,
                       setup.dt, lead_in=setup.lead_in)
         self.study = Study(sub, setup.dt, setup.force_velocity, recruitment=setup.recruitment,
-                           reserve_weight=setup.reserve_weight, knee_weight=setup.knee_weight)
+                           reserve_weight=setup.reserve_weight, knee_weight=setup.knee_weight,
+                           reserve_limit=setup.reserve_limit, knee_limit=setup.knee_limit)
         self._fn = {}
         self.per_design_bytes = None
 
@@ -148,9 +149,7 @@ def case_result(study, controller, design):
     sub = study.subject
     exo = cycle_part(sub, study.simulator(controller)(design, study.inputs))
     grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
-    so = muscle_recruitment(sub, exo.tau, study.force_velocity, method=study.recruitment, chunk=RECRUIT_CHUNK,
-                            reserve_weight=study.reserve_weight, knee_weight=study.knee_weight,
-                            shank_external=shank_external(exo.grf_force, exo) if study.knee_weight else None)
+    so = study.recruit(exo.tau, exo.grf_force, exo, chunk=RECRUIT_CHUNK)
     r = {"grf": grf, "tau": exo.tau, "recruitment": so, "exo": exo}
     r["knee_jrf"], r["knee_jrf_r"] = knee_jrf(sub, r, "l"), knee_jrf(sub, r, "r")
     return r
