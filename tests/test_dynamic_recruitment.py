@@ -98,37 +98,72 @@ def _limited(prob, mesh):
     return floor + 0.5 * (top - floor)
 
 
-def test_limits_kkt_certificate_and_gradient(prob):
-    """Hard limits on the reserves (rows of the banded QP on every frame): the solution is
-    feasible, reaches the limit, satisfies the KKT conditions with the limit rows among the
-    active constraints (scipy NNLS), and its cost gradient matches central differences."""
-    mesh = make_mesh(T, DT, 0.005)
-    L = _limited(prob, mesh)
+def _limit_certificate(prob, mesh, r, L, rho):
+    """KKT residual (scipy NNLS, relative to the gradient) of the elastic-limit QP at the solution
+    r: variables (node activations, excess of each row side), cost f + 2 rho sum e (f = sum a^2 +
+    w |C|^2), rows |C_tj| <= L (1 + e), box and rate rows; and whether limit rows are active."""
     tau, R, fmax, fp = prob
-    lim = (L,) * J
-    r = recruit_dynamic(tau, R, fmax, fp, mesh, limit=lim)
-    res = np.abs(np.asarray(r.residual))
-    assert res.max() <= L * (1 + 1e-9) and np.sum(res > L * (1 - 1e-7)) >= 1
     Phi, G, h, grad = dense_qp(prob, mesh)
     B = R * np.maximum(fmax, FMAX_FLOOR)[:, None, :]
     d = tau - np.einsum("tjm,tm->tj", R, fp)
-    rows = np.einsum("tjm,tn->tjnm", B, Phi).reshape(T * J, -1)      # B_tj a_t in the node values
-    G = np.vstack([G, rows, -rows])
-    h = np.concatenate([h, (d + L).ravel(), (L - d).ravel()])
     x, *_ = np.linalg.lstsq(Phi, np.asarray(r.activation), rcond=None)
-    slack = h - G @ x.ravel()
-    assert slack.min() > -1e-9 * L
-    act = slack < 1e-7 * np.maximum(1.0, np.abs(h))
-    g = grad(x)
-    _, rn = nnls(G[act].T, -g, maxiter=20 * act.sum())
-    assert rn < 1e-8 * np.abs(g).max(), (rn, np.abs(g).max())
-    assert act[len(act) - 2 * T * J:].any()
+    C = np.asarray(r.residual)
+    e = np.concatenate([np.maximum(0, -C / L - 1).ravel(), np.maximum(0, C / L - 1).ravel()])
+    rows = np.einsum("tjm,tn->tjnm", B, Phi).reshape(T * J, -1) / L      # B_tj a_t / L in the node values
+    n, K = G.shape[1], 2 * T * J
+    A = np.block([[G, np.zeros((len(G), K))], [np.vstack([rows, -rows]), -np.eye(K)], [np.zeros((K, n)), -np.eye(K)]])
+    b = np.concatenate([h, ((d + L) / L).ravel(), ((L - d) / L).ravel(), np.zeros(K)])
+    z = np.concatenate([x.ravel(), e])
+    slack = b - A @ z
+    assert slack.min() > -1e-9
+    act = slack < 1e-7 * np.maximum(1.0, np.abs(b))
+    g = np.concatenate([grad(x), np.full(K, 2 * rho)])
+    _, rn = nnls(A[act].T, -g, maxiter=20 * act.sum())
+    return rn / np.abs(g).max(), act[len(h):len(h) + K].any(), e
+
+
+@pytest.mark.parametrize("fraction", [0.5, -0.2], ids=["reachable", "beyond reach"])
+def test_limits_kkt_certificate_and_gradient(prob, fraction):
+    """Limits on the reserves (elastic rows of the banded QP on every frame), halfway between the
+    LP floor and the unlimited optimum's largest reserve, or 20 % below the floor: the solution
+    satisfies the KKT conditions with limit rows active (scipy NNLS); where the limit is
+    reachable it holds on every frame and the cost gradient matches central differences; beyond
+    reach it is exceeded on few frames, by less in total than without the limit."""
+    from exojax.muscles import bounds
+    from exojax.muscles.dynamic_optimization import RHO
+    mesh = make_mesh(T, DT, 0.005)
+    tau, R, fmax, fp = prob
+    free = np.abs(np.asarray(recruit_dynamic(tau, R, fmax, fp, mesh).residual))
+    floor = bounds.min_max_reserve(R, fmax, fp, tau, 1.0, mesh)
+    L = floor + fraction * (free.max() - floor) if fraction > 0 else (1 + fraction) * floor
+    lim = (L,) * J
+    r = recruit_dynamic(tau, R, fmax, fp, mesh, limit=lim)
+    rn, active, e = _limit_certificate(prob, mesh, r, L, RHO * (1 + M + W * L ** 2))
+    assert rn < 1e-8 and active, rn
+    res = np.abs(np.asarray(r.residual))
+    if fraction < 0:
+        over = (res > L * (1 + 1e-9)).any(1)
+        assert 0 < over.sum() <= 5 and np.maximum(res - L, 0).sum() < np.maximum(free - L, 0).sum()
+        return
+    assert res.max() <= L * (1 + 1e-9) and np.sum(res > L * (1 - 1e-7)) >= 1 and e.max() < 1e-9
     f = jax.jit(lambda tau: jnp.sum(recruit_dynamic(tau, R, fmax, fp, mesh, limit=lim).cost))
     v = np.random.default_rng(7).standard_normal(tau.shape) * np.abs(tau)
     ad = float(jnp.sum(jax.grad(f)(tau) * v))
     eps = 1e-5
     fd = (float(f(tau + eps * v)) - float(f(tau - eps * v))) / (2 * eps)
     assert abs(ad - fd) <= 1e-4 * abs(fd), (ad, fd)
+
+
+def test_unmet_limits_warn_with_the_frames():
+    """A limit exceeded on some frames is a warning naming the option, the frames and the worst."""
+    from exojax.muscles.recruitment import _check_limits
+    res = np.zeros((10, 3))
+    res[4, 1], res[7, 2] = 40.0, -0.2
+    with pytest.warns(UserWarning) as w:
+        _check_limits(res, (32.0, 32.0, 0.1), 2, np.arange(10) * 0.01)
+    msg = [str(x.message) for x in w]
+    assert msg[0].startswith("--reserve-limit 32: exceeded on 1 of 10 frames, up to 40 at t = 0.040 s")
+    assert msg[1].startswith("--knee-limit 0.1: exceeded on 1 of 10 frames, up to 0.2 at t = 0.070 s")
 
 
 def test_activation_dynamics_on_every_frame(prob):
@@ -430,14 +465,18 @@ LIMIT_W, RESERVE_LIMIT, KNEE_LIMIT = 0.1, 32.0, 13.0
 @needs_shared
 @pytest.mark.shared
 def test_subject19_limits_meet_issue_7_targets(subject19):
-    """--reserve-weight 0.1 --reserve-limit 32 --knee-limit 13 (hard bounds of the QP): at most 19
+    """--reserve-weight 0.1 --reserve-limit 32 --knee-limit 13 (bounds of the QP): at most 19
     muscles touch a >= 0.99, every reserve within 32 Nm and both knees' axial JRF, computed from
     the muscle forces by joint_reaction, within 13 BW; the activation dynamics hold (README)."""
+    import warnings
+
     from exojax.muscles.recruitment import muscle_recruitment
     from exojax.studies.study import knee_jrf
     sub, grf, tau, _ = subject19
-    so = muscle_recruitment(sub, tau, method="dynamic", reserve_weight=LIMIT_W, shank_external=grf.force,
-                            reserve_limit=RESERVE_LIMIT, knee_limit=KNEE_LIMIT)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message="--(reserve|knee)-limit")     # no frame beyond reach
+        so = muscle_recruitment(sub, tau, method="dynamic", reserve_weight=LIMIT_W, shank_external=grf.force,
+                                reserve_limit=RESERVE_LIMIT, knee_limit=KNEE_LIMIT)
     a = np.asarray(so.activation)
     r = {"recruitment": so, "grf": grf, "exo": None}
     knees = [-float(np.min(knee_jrf(sub, r, s))) / sub.body_weight for s in "lr"]
@@ -451,11 +490,9 @@ def test_subject19_limits_meet_issue_7_targets(subject19):
 @pytest.mark.parametrize("argv, message", [
     (["--recruitment", "dynamic", "--knee-limit", "0"], "--knee-limit: limit must be a positive number of body weights, got 0.0"),
     (["--reserve-limit", "30"], "--reserve-limit: limits are constraints of the dynamic recruitment: give --recruitment dynamic"),
-    (["--case", "noexo", "--recruitment", "dynamic", "--reserve-limit", "1"], "--reserve-limit: case noexo: no recruitment keeps a reserve torque within 1: "),
 ])
-def test_bad_or_unreachable_limits_are_one_line(capsys, tmp_path, argv, message):
-    """Invalid limits are refused before computing; limits no recruitment can meet (the interior
-    point ends infeasible) name the option and the case: exit 2, nothing written."""
+def test_bad_limits_are_one_line(capsys, tmp_path, argv, message):
+    """Invalid limits are refused before computing: exit 2, nothing written."""
     from exojax.cli import main
     code = main(["run", *argv, "--out", str(tmp_path / "out")])
     err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("exojax: error:")]

@@ -285,7 +285,8 @@ class _Reached(BaseException):
 
 
 _ARG = st.one_of(
-    st.tuples(st.sampled_from(["--mass", "--dt", "--cutoff", "--lead-in", "--reserve-weight", "--knee-weight"]),
+    st.tuples(st.sampled_from(["--mass", "--dt", "--cutoff", "--lead-in", "--reserve-weight", "--knee-weight",
+                               "--reserve-limit", "--knee-limit"]),
               st.one_of(st.sampled_from(BAD_NUMBERS + ("0", "-1", "1e-9", "0.001", "66", "12", "0.5")),
                         st.floats().map(repr))),
     st.tuples(st.just("--case"), st.sampled_from(["noexo", "passive", "mic", "mac", "turbo", "", "MIC"])),
@@ -336,3 +337,5 @@ def test_fuzz_cli_arguments(path, args):
         last = {a[0]: a[1] for a in args if len(a) == 2}
         assert float(last.get("--reserve-weight", 100)) > 0 and float(last.get("--knee-weight", 0)) >= 0
         assert last.get("--recruitment", "static") in ("static", "dynamic")
+        for lim in ("--reserve-limit", "--knee-limit"):     # limits: positive, dynamic only
+            assert lim not in last or (0 < float(last[lim]) < math.inf and last.get("--recruitment") == "dynamic")

@@ -152,3 +152,23 @@ def test_optimize_and_sweep_recruit_with_the_studys_weights(default, monkeypatch
     exo = type("Exo", (), {"strap_on_human": strap})
     for k, s in enumerate("rl"):
         np.testing.assert_array_equal(shank_external(grf, exo)[:, k], grf[:, k] + strap[:, STRAPS.index(f"tibia_{s}")])
+
+
+def test_study_names_the_case_of_an_unmet_limit(default, monkeypatch):
+    """A limit warning from the recruitment reaches the user with the case it belongs to."""
+    import importlib
+
+    from exojax.exo.design import default_design
+    from exojax.studies.study import Study
+    mod = importlib.import_module("exojax.studies.study")
+    real = mod.muscle_recruitment
+
+    def warn_then_recruit(*args, **kw):
+        warnings.warn("--reserve-limit 1: exceeded on 3 of 675 frames")
+        return real(*args, **kw)
+    monkeypatch.setattr(mod, "muscle_recruitment", warn_then_recruit)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        study = Study(default[0], 0.001)
+    with pytest.warns(UserWarning, match=r"^case noexo: --reserve-limit 1: exceeded on 3 of 675 frames$"):
+        study.run("noexo", default_design())

@@ -4,9 +4,13 @@
                                    p_n x_{n+1} - x_n <= p_n - 1    (activation: rise bound)
                                    x_n - q_n x_{n+1} <= 0          (deactivation: fall bound)
 
-optionally with general rows on frames (``Rows``): E_t a_t <= h_t, a_t = (1 - theta_t) x_n + theta_t x_{n+1}
-the frame's activation (e.g. limits on reserve torques or on a joint reaction force); the
-interior point then starts infeasible in those rows (slack s > 0, primal residual Gx + s - h).
+optionally with elastic rows on frames (``Rows``): E_t a_t - e_t <= h_t, e >= 0, rho sum e added
+to the cost, a_t = (1 - theta_t) x_n + theta_t x_{n+1} the frame's activation (e.g. limits on
+reserve torques or on a joint reaction force). The L1 penalty is exact: a row holds wherever its
+multiplier would stay below rho, and is exceeded by the least amount elsewhere. e is eliminated
+from the Newton system row by row, which leaves the row's weight sig_g sig_e / (sig_g + sig_e)
+and the band unchanged; the interior point starts infeasible in these rows (slack s > 0, primal
+residual Gx + s - h).
 
 x is (N, M): N mesh nodes, M muscles. Q is symmetric block tridiagonal with M x M blocks
 (``diag`` (N, M, M), ``off`` (N-1, M, M) = Q[n, n+1]); the rate bounds couple node n to n+1 per
@@ -33,10 +37,12 @@ class Band(NamedTuple):
 
 
 class Rows(NamedTuple):
-    """General constraint rows E_t a_t <= h_t on the frames of ``mesh``."""
+    """Elastic constraint rows E_t a_t <= h_t on the frames of ``mesh``, the penalty rho per unit
+    of excess."""
     mesh: Mesh
     E: jax.Array   # (T, K, M)
     h: jax.Array   # (T, K)
+    rho: jax.Array
 
 
 def frame_band(mesh, blocks):
@@ -169,43 +175,70 @@ def _to_boundary(x, dx, frac=0.995):
 
 
 def solve(Q, g, p, q, iters=40, rows=None):
-    """Interior-point solution x (N, M) and the final (s, z) of the banded QP above."""
+    """Interior-point solution x (N, M) and the final (s, z) of the banded QP above (elastic rows:
+    s and z end with those of e >= 0, whose slack is e)."""
     N, M = g.shape
+    elastic = rows is not None
     h = g_rhs(p, q, M, rows)
     x = jnp.full((N, M), 0.5)
-    # strictly feasible in the box and rate rows; the frame rows start at slack >= 1
+    # strictly feasible in the box and rate rows; the frame rows start at excess e = 1 and slack
+    # >= 1 (E a - e + s = h up to the primal residual), and the slack of e >= 0 is e
     s = tmap(lambda hh, gx: hh - gx, h, g_apply(x, p, q, rows))
-    if rows is not None:
-        s = s[:4] + (jnp.maximum(s[4], 1.0),)
+    e = jnp.zeros(0)
+    if elastic:
+        e = jnp.ones_like(s[4])
+        s = s[:4] + (jnp.maximum(s[4], 1.0), e)
+        h = h + (jnp.zeros_like(e),)
     grad = band_matvec(Q, x) + g
     k = 1.0 + jnp.max(jnp.abs(grad))
     z = tmap(lambda si: jnp.full_like(si, k), s)
+    if elastic:    # dual feasible in e: z_g + z_e = rho
+        z = z[:4] + (jnp.full_like(e, 0.5 * rows.rho),) * 2
     ncon = sum(si.size for si in s)
     mu0 = _dot(s, z) / ncon
 
+    def rows_of(gx, e):
+        """Constraint values G(x, e): the frame rows less e, then -e (elastic)."""
+        return gx[:4] + (gx[4] - e, -e) if elastic else gx
+
     def it(_, state):
-        x, s, z = state
-        rd = band_matvec(Q, x) + g + gt_apply(z, p, q, rows)
-        rp = tmap(lambda gx, ss, hh: gx + ss - hh, g_apply(x, p, q, rows), s, h)
+        x, e, s, z = state
+        nz = 5 if elastic else 4
+        rd = band_matvec(Q, x) + g + gt_apply(z[:nz], p, q, rows)
+        rp = tmap(lambda gx, ss, hh: gx + ss - hh, rows_of(g_apply(x, p, q, rows), e), s, h)
         mu = _dot(s, z) / ncon
-        fac = band_factor(newton_matrix(Q, tmap(jnp.divide, z, s), p, q, rows))
+        sig = tmap(jnp.divide, z, s)
+        if elastic:
+            re = rows.rho - z[4] - z[5]     # dual residual in e
+            D = sig[4] + sig[5]
+            sig = sig[:4] + (sig[4] * sig[5] / D,)
+        fac = band_factor(newton_matrix(Q, sig, p, q, rows))
 
         def direction(rc):
-            dx = band_solve(fac, -rd + gt_apply(tmap(lambda c, zz, r, ss: (c - zz * r) / ss, rc, z, rp, s), p, q,
-                                                rows))
-            ds = tmap(lambda r, gd: -r - gd, rp, g_apply(dx, p, q, rows))
+            v = tmap(lambda c, zz, r, ss: (c - zz * r) / ss, rc, z, rp, s)
+            if elastic:     # e eliminated: de = (-re - v_g - v_e + sig_g G dx) / D
+                sg, se = z[4] / s[4], z[5] / s[5]
+                dx = band_solve(fac, -rd + gt_apply(v[:4] + ((v[4] * se - sg * (re + v[5])) / D,), p, q, rows))
+                gd = g_apply(dx, p, q, rows)
+                de = (-re - v[4] - v[5] + sg * gd[4]) / D
+            else:
+                dx = band_solve(fac, -rd + gt_apply(v, p, q, rows))
+                gd, de = g_apply(dx, p, q, rows), e
+            ds = tmap(lambda r, gg: -r - gg, rp, rows_of(gd, de))
             dz = tmap(lambda r, zz, d, ss: (-r - zz * d) / ss, rc, z, ds, s)
-            return dx, ds, dz
+            return dx, de, ds, dz
 
         def length(ds, dz):
             return jnp.minimum(_to_boundary(s, ds), _to_boundary(z, dz))
 
-        dx, ds, dz = direction(tmap(jnp.multiply, s, z))            # predictor
+        dx, de, ds, dz = direction(tmap(jnp.multiply, s, z))            # predictor
         al = length(ds, dz)
         mu_aff = _dot(tmap(lambda a, b: a + al * b, s, ds), tmap(lambda a, b: a + al * b, z, dz)) / ncon
         smu = jnp.maximum(mu * (mu_aff / mu) ** 3, MU_MIN * mu0)
-        dx, ds, dz = direction(tmap(lambda a, b, c, d: a * b + c * d - smu, s, z, ds, dz))   # corrector
+        dx, de, ds, dz = direction(tmap(lambda a, b, c, d: a * b + c * d - smu, s, z, ds, dz))   # corrector
         al = length(ds, dz)
-        return (x + al * dx, tmap(lambda a, b: a + al * b, s, ds), tmap(lambda a, b: a + al * b, z, dz))
+        return (x + al * dx, e + al * de if elastic else e, tmap(lambda a, b: a + al * b, s, ds),
+                tmap(lambda a, b: a + al * b, z, dz))
 
-    return jax.lax.fori_loop(0, iters, it, (x, s, z))
+    x, _, s, z = jax.lax.fori_loop(0, iters, it, (x, e, s, z))
+    return x, s, z

@@ -10,6 +10,10 @@ interpolates linearly between its nodes. The Hessian is block tridiagonal over t
 the banded interior point (exojax.muscles.banded_qp) solves it. Without the rate bounds and
 with a node on every frame it is static optimization frame by frame.
 
+Limits (``limit``): |C_tj| <= L_j on every frame as elastic frame rows of the same QP
+(limit_rows): met wherever some recruitment meets them, exceeded by the least total amount
+elsewhere.
+
 Polish and differentiation. The interior point identifies the active set A (rows whose
 multiplier exceeds their slack, z > s). With H = Q + G_A^T K G_A (K = KAPPA x the diagonal of Q
 of the row's variables), primal-dual active-set rounds (A = {lam + K (Gx - h) > 0}) of
@@ -77,23 +81,42 @@ def _row_weights(Q, rows=None):
 
 def _polish(Q, g, p, q, x_ipm, s, z, rows=None, rounds=3, steps=4):
     """Primal-dual active-set rounds from the interior-point iterate: A = {lam + K (Gx - h) > 0},
-    each round a few augmented-Lagrangian solves on A. Returns x, the factor of the last A, its
-    row weights and the multipliers."""
+    each round a few augmented-Lagrangian solves on A. Elastic frame rows whose multiplier
+    reaches rho are exceeded: they leave A and keep lam = rho (a linear cost term). Returns x,
+    the factor of the last A, its row weights and the multipliers."""
     h = bq.g_rhs(p, q, x_ipm.shape[1], rows)
+    n = len(h)
+    rho = None if rows is None else rows.rho    # rows are elastic
     kappa = _row_weights(Q, rows)
-    act = tuple(zz > ss for zz, ss in zip(z, s))
+    act = tuple(zz > ss for zz, ss in zip(z[:n], s[:n]))
     lam = tuple(jnp.where(a, zz, 0.0) for a, zz in zip(act, z))
+    over = jnp.zeros(0, bool)
+    if rho is not None:     # exceeded at the interior point: e > 0, its bound's multiplier ~0
+        over = z[5] < s[5]
+        lam = lam[:4] + (jnp.where(over, rho, lam[4]),)
+
+    def weights(act, over):
+        kw = tuple(jnp.where(a, k, 0.0) for a, k in zip(act, kappa))
+        return kw if rho is None else kw[:4] + (jnp.where(over, 0.0, kw[4]),)
+
     x = x_ipm
     for _ in range(rounds):
-        kw = tuple(jnp.where(a, k, 0.0) for a, k in zip(act, kappa))
+        kw = weights(act, over)
         fac = bq.band_factor(bq.newton_matrix(Q, kw, p, q, rows))
         for _ in range(steps):
             rhs = -g + bq.gt_apply(tuple(k * hh - lm for k, hh, lm in zip(kw, h, lam)), p, q, rows)
             x = bq.band_solve(fac, rhs)
             lam = tuple(lm + k * (gx - hh) for lm, k, gx, hh in zip(lam, kw, bq.g_apply(x, p, q, rows), h))
-        act = tuple(lm + k * (gx - hh) > 0 for lm, k, gx, hh in zip(lam, kappa, bq.g_apply(x, p, q, rows), h))
+        t = tuple(lm + k * (gx - hh) for lm, k, gx, hh in zip(lam, kappa, bq.g_apply(x, p, q, rows), h))
+        act = tuple(tt > 0 for tt in t)
         lam = tuple(jnp.where(a, lm, 0.0) for a, lm in zip(act, lam))
-    worst = jnp.max(jnp.stack([jnp.max(gx - hh) for gx, hh in zip(bq.g_apply(x, p, q, rows), h)]))
+        if rho is not None:
+            over = t[4] >= rho
+            lam = lam[:4] + (jnp.where(over, rho, jnp.minimum(lam[4], rho)),)
+    gap = [gx - hh for gx, hh in zip(bq.g_apply(x, p, q, rows), h)]
+    if rho is not None:
+        gap[4] = jnp.where(over, -jnp.inf, gap[4])
+    worst = jnp.max(jnp.stack([jnp.max(gg) for gg in gap]))
     ok = jnp.all(jnp.isfinite(x)) & (worst < 1e-9)
     lam = tuple(jnp.where(ok, lm, jnp.where(zz > ss, zz, 0.0)) for lm, zz, ss in zip(lam, z, s))
     return jnp.clip(jnp.where(ok, x, x_ipm), 0.0, 1.0), fac, kw, lam
@@ -110,9 +133,14 @@ def _tangent(fac, kw, p, q, dr, dc=None, rows=None, steps=4):
     return dx
 
 
-def limit_rows(mesh, B, d, limit):
-    """Rows |d_j - B_j a| <= limit_j (every frame; limit (J,), inf: none) as bq.Rows, scaled by
-    the limit; None if no limit is finite. The finite pattern must be concrete (it sets shapes)."""
+RHO = 1e4   # elastic limits: penalty per limit's worth of excess, relative to 1 + max_j w_j L_j^2
+
+
+def limit_rows(mesh, B, d, w, limit):
+    """Rows |d_j - B_j a| <= limit_j (every frame; limit (J,), inf: none) as elastic bq.Rows,
+    scaled by the limit; None if no limit is finite. The finite pattern must be concrete (it
+    sets shapes). The penalty rho exceeds what meeting a limit costs where it can be met (the
+    cost of one limit's worth of reserve is w L^2; activations add at most M)."""
     lim = np.asarray(limit, dtype=float)
     keep = np.flatnonzero(np.isfinite(lim))
     if keep.size == 0:
@@ -120,7 +148,9 @@ def limit_rows(mesh, B, d, limit):
     L = jnp.asarray(lim[keep])
     E = B[:, keep] / L[:, None]
     e = d[:, keep] / L
-    return bq.Rows(mesh, jnp.concatenate([E, -E], 1), jnp.concatenate([e + 1.0, 1.0 - e], 1))
+    wk = jnp.broadcast_to(w, B.shape[1])[keep]
+    rho = RHO * (1.0 + B.shape[2] + jnp.max(wk * L ** 2))
+    return bq.Rows(mesh, jnp.concatenate([E, -E], 1), jnp.concatenate([e + 1.0, 1.0 - e], 1), rho)
 
 
 def recruit_dynamic(tau, R, fmax, fp, mesh, w=100.0, iters=30, tau_act=TAU_ACT, tau_deact=TAU_DEACT,
@@ -130,7 +160,8 @@ def recruit_dynamic(tau, R, fmax, fp, mesh, w=100.0, iters=30, tau_act=TAU_ACT, 
     tau (T, J), R (T, J, M), fmax (T, M) active capacity, fp (T, M) passive force; mesh from
     activation_dynamics.make_mesh(T, dt). w: the residual weight, a scalar or one per row of tau.
     limit: None, or (J,) bounds on each row's |residual| on every frame (inf: none; a concrete
-    array): hard constraints of the QP. Differentiable w.r.t. tau, R, fmax, fp, w; vmaps.
+    array): elastic constraints of the QP (met wherever a recruitment can meet them, exceeded by
+    the least amount elsewhere; limit_rows). Differentiable w.r.t. tau, R, fmax, fp, w; vmaps.
     Returns a Recruitment with (T, ...) fields (cost per frame).
     """
     fmax = jnp.maximum(fmax, FMAX_FLOOR)
@@ -139,13 +170,13 @@ def recruit_dynamic(tau, R, fmax, fp, mesh, w=100.0, iters=30, tau_act=TAU_ACT, 
     p, q = rate_coefficients(mesh, tau_act, tau_deact)
     Bs, ds, ws = jax.lax.stop_gradient((B, d, w))
     Q, g = _qp(mesh, Bs, ds, ws)
-    rows_s = None if limit is None else limit_rows(mesh, Bs, ds, limit)
+    rows_s = None if limit is None else limit_rows(mesh, Bs, ds, ws, limit)
     x, s, z = bq.solve(Q, g, p, q, iters, rows_s)
     x, fac, kw, lam = jax.lax.stop_gradient(_polish(Q, g, p, q, x, s, z, rows_s))
     r = _half_grad(mesh, x, B, d, w)
     dc = None
     if rows_s is not None:    # the frame rows move with the inputs: their multipliers and change
-        rows = limit_rows(mesh, B, d, limit)
+        rows = limit_rows(mesh, B, d, ws, limit)
         r = r + to_nodes(mesh, jnp.einsum("tkm,tk->tm", rows.E, lam[4]))
         c = jnp.einsum("tkm,tm->tk", rows.E, to_frames(mesh, x)) - rows.h
         dc = c - jax.lax.stop_gradient(c)

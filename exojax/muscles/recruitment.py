@@ -16,6 +16,7 @@ Two methods (``method``):
 """
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import jax
@@ -199,7 +200,9 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     forces on each shank and foot (GRF, tibia strap; legs r, l), needed when knee_weight > 0 or
     knee_limit is given. reserve_limit (Nm) and knee_limit (body weights), dynamic only: hard
     bounds on every reserve torque and on each knee's |axial JRF| on every frame (constraints
-    of the QP, as Moco's path constraints); check_limits tells whether they were met.
+    of the QP, as Moco's path constraints), elastic: met on every frame where some recruitment
+    meets them, exceeded by the least total amount elsewhere, with a warning naming the option
+    (when the result is concrete).
     """
     cyc = subject.cycle if frames is None else frames
     x = _arrays(subject, cyc, method, tendon, mesh, force_velocity)
@@ -230,18 +233,20 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
 
 
 def _check_limits(residual, limit, J, time):
-    """InputError naming the option when a concrete solution exceeds a limit: the QP had no
-    feasible point (the interior point's iterate is returned)."""
+    """Warn (naming the option) when a concrete solution exceeds a limit: no recruitment meets
+    it on those frames (the elastic rows' least total excess)."""
     if isinstance(residual, jax.core.Tracer):
         return
-    excess = np.abs(np.asarray(residual)) - np.asarray(limit)
-    bad = excess > 1e-6 * np.asarray(limit)
-    if not bad.any():
-        return
-    t, j = np.unravel_index(np.argmax(np.where(bad, excess, -np.inf)), bad.shape)
-    name, what = ("--reserve-limit", "a reserve torque") if j < J else ("--knee-limit", "the knee joint reaction force")
-    raise InputError(name, f"no recruitment keeps {what} within {limit[j]:g}: {abs(float(residual[t, j])):.4g} "
-                           f"at t = {time[t]:.3f} s (bounds: exojax.muscles.bounds)")
+    res = np.abs(np.asarray(residual))
+    bad = res - np.asarray(limit) > 1e-6 * np.asarray(limit)
+    for cols, name in ((slice(0, J), "--reserve-limit"), (slice(J, None), "--knee-limit")):
+        b = bad[:, cols]
+        if b.any():
+            r = np.where(b, res[:, cols], 0.0)
+            t, j = np.unravel_index(np.argmax(r), r.shape)
+            warnings.warn(f"{name} {limit[cols][j]:g}: exceeded on {int(b.any(1).sum())} of {len(b)} frames, "
+                          f"up to {r[t, j]:.4g} at t = {time[t]:.3f} s: no recruitment meets it there "
+                          "(the least total excess; exojax.muscles.bounds gives the floor)")
 
 
 def knee_rows(subject, cyc, shank_external, scale):

@@ -35,7 +35,7 @@ class Settings:
     recruitment: str = "static"   # muscle recruitment method (exojax.muscles.recruitment.METHODS)
     reserve_weight: float = 100.0  # the recruitment cost's w and knee-load weight (muscle_recruitment)
     knee_weight: float = 0.0
-    reserve_limit: float | None = None   # hard bounds of the dynamic recruitment (Nm, body weights)
+    reserve_limit: float | None = None   # limits of the dynamic recruitment (Nm, body weights)
     knee_limit: float | None = None
     muscles: tuple = REPORTED
     steps: int = 30

@@ -8,7 +8,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from exojax.errors import InputError
 from exojax.exo.controllers import CONTROLLERS
 from exojax.exo.design import check_fit
 from exojax.exo.hybrid import make_inputs, make_static, shank_external, simulate
@@ -38,7 +37,7 @@ class Study:
         self.recruitment = recruitment   # muscle recruitment method: 'static' | 'dynamic'
         self.reserve_weight = reserve_weight   # w of the recruitment cost sum a^2 + w |C|^2
         self.knee_weight = knee_weight   # knee-load term of the cost (0: the paper's)
-        self.reserve_limit, self.knee_limit = reserve_limit, knee_limit   # hard bounds (dynamic)
+        self.reserve_limit, self.knee_limit = reserve_limit, knee_limit   # limits (dynamic)
         self.static = make_static(subject, mjx.put_model(exo_mjmodel()))
         self.inputs = make_inputs(subject)
         self._sim = {}
@@ -97,10 +96,11 @@ class Study:
             exo = cycle_part(sub, out)
             grf = GRF(exo.grf_force, exo.grf_cop, exo.grf_free, exo.grf_moment, exo.residual)
             tau = exo.tau
-        try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             so = self.recruit(tau, grf.force, exo)
-        except InputError as e:    # a limit no recruitment of this case's torques meets
-            raise InputError(e.source, f"case {case}: {e.problem}") from None
+        for w in caught:    # a limit no recruitment of this case's torques meets, named with the case
+            warnings.warn(f"case {case}: {w.message}")
         check_simulation(case, sub.cycle_time, {"joint torque": tau, "GRF": grf.force,
                                                 "muscle activation": so.activation}, blame)
         result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
@@ -133,7 +133,7 @@ class Study:
             self._rates[key] = self._decay_rate(design)
         rate, lead = self._rates[key], self.subject.n_lead * self.dt
         return {"lead_in_s": lead, "slowest_strap_mode_per_s": rate, "transient_left": math.exp(-rate * lead),
-                "periodicity": periodicity_error(exo, self.inputs.exo_q[self.subject.cycle])}
+                "periodicity": periodicity_error(exo, np.asarray(self.inputs.exo_q)[self.subject.cycle])}
 
 
 def knee_jrf(subject, result, side):
