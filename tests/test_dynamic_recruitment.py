@@ -133,11 +133,15 @@ def test_limits_kkt_certificate_and_gradient(prob, fraction):
     from exojax.muscles.dynamic_optimization import RHO
     mesh = make_mesh(T, DT, 0.005)
     tau, R, fmax, fp = prob
-    free = np.abs(np.asarray(recruit_dynamic(tau, R, fmax, fp, mesh).residual))
+    free = np.abs(np.asarray(solve(prob, 0.005).residual))
     floor = bounds.min_max_reserve(R, fmax, fp, tau, 1.0, mesh)
     L = floor + fraction * (free.max() - floor) if fraction > 0 else (1 + fraction) * floor
-    lim = (L,) * J
-    r = recruit_dynamic(tau, R, fmax, fp, mesh, limit=lim)
+
+    def cost(tau):
+        r = recruit_dynamic(tau, R, fmax, fp, mesh, limit=(L,) * J)
+        return jnp.sum(r.cost), r
+    vg = jax.jit(jax.value_and_grad(cost, has_aux=True))    # one compile: solution, values, gradient
+    (_, r), grad = vg(tau)
     rn, active, e = _limit_certificate(prob, mesh, r, L, RHO * (1 + M + W * L ** 2))
     assert rn < 1e-8 and active, rn
     res = np.abs(np.asarray(r.residual))
@@ -146,11 +150,10 @@ def test_limits_kkt_certificate_and_gradient(prob, fraction):
         assert 0 < over.sum() <= 5 and np.maximum(res - L, 0).sum() < np.maximum(free - L, 0).sum()
         return
     assert res.max() <= L * (1 + 1e-9) and np.sum(res > L * (1 - 1e-7)) >= 1 and e.max() < 1e-9
-    f = jax.jit(lambda tau: jnp.sum(recruit_dynamic(tau, R, fmax, fp, mesh, limit=lim).cost))
     v = np.random.default_rng(7).standard_normal(tau.shape) * np.abs(tau)
-    ad = float(jnp.sum(jax.grad(f)(tau) * v))
+    ad = float(jnp.sum(grad * v))
     eps = 1e-5
-    fd = (float(f(tau + eps * v)) - float(f(tau - eps * v))) / (2 * eps)
+    fd = (float(vg(tau + eps * v)[0][0]) - float(vg(tau - eps * v)[0][0])) / (2 * eps)
     assert abs(ad - fd) <= 1e-4 * abs(fd), (ad, fd)
 
 

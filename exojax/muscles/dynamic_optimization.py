@@ -133,14 +133,15 @@ def _tangent(fac, kw, p, q, dr, dc=None, rows=None, steps=4):
     return dx
 
 
-RHO = 1e4   # elastic limits: penalty per limit's worth of excess, relative to 1 + max_j w_j L_j^2
+RHO = 1e4   # elastic limits: penalty per limit's worth of excess, relative to 1 + M + max_j w_j L_j^2
 
 
 def limit_rows(mesh, B, d, w, limit):
     """Rows |d_j - B_j a| <= limit_j (every frame; limit (J,), inf: none) as elastic bq.Rows,
     scaled by the limit; None if no limit is finite. The finite pattern must be concrete (it
-    sets shapes). The penalty rho exceeds what meeting a limit costs where it can be met (the
-    cost of one limit's worth of reserve is w L^2; activations add at most M)."""
+    sets shapes). The L1 penalty is exact where rho exceeds the limit row's multiplier: rho is
+    RHO times the scale of what one limit's worth of change costs (w L^2 of reserve, at most M of
+    activations)."""
     lim = np.asarray(limit, dtype=float)
     keep = np.flatnonzero(np.isfinite(lim))
     if keep.size == 0:
