@@ -68,7 +68,8 @@ def add_recruitment_options(p):
 
 
 def recruitment_options(args):
-    """The recruitment options as Study (and sweep Setup / optimize Settings) keyword arguments."""
+    """The recruitment options of parsed arguments (or of optimize Settings, which has the same
+    fields) as Study (and sweep Setup / optimize Settings) keyword arguments."""
     return {"recruitment": args.recruitment, "reserve_weight": args.reserve_weight, "knee_weight": args.knee_weight,
             "reserve_limit": args.reserve_limit, "knee_limit": args.knee_limit}
 

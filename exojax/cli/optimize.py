@@ -51,8 +51,8 @@ def settings_from_args(args):
     motion = {"motion": str(args.motion), "grf": str(args.grf), "mass": args.mass, "model": str(args.model),
               "cutoff": args.cutoff, "dt": args.dt, "lead_in": args.lead_in}
     return Settings(controller=args.controller, families=_split(args.params), objective=args.objective,
-                    **recruitment_options(args), muscles=_split(args.muscles) or REPORTED, steps=args.steps, lr=args.lr, clip=args.clip,
-                    patience=args.patience,
+                    **recruitment_options(args), muscles=_split(args.muscles) or REPORTED, steps=args.steps,
+                    lr=args.lr, clip=args.clip, patience=args.patience,
                     limits=Limits(args.femur_limit, args.tibia_limit, args.actuator_limit, args.muscle_rise_limit),
                     motion=motion)
 
@@ -102,9 +102,7 @@ def optimize(settings=None, motion=None, grf=None, mass=None, model=None, cutoff
     t0 = time.perf_counter()
     subject = prepare(motion, grf, mass, model, cutoff, dt, lead_in=lead_in)
     check_settings(settings, subject.human)
-    study = Study(subject, dt, recruitment=settings.recruitment, reserve_weight=settings.reserve_weight,
-                  knee_weight=settings.knee_weight, reserve_limit=settings.reserve_limit,
-                  knee_limit=settings.knee_limit)
+    study = Study(subject, dt, **recruitment_options(settings))
     progress(f"optimizing {ds.size} parameters ({', '.join(ds.families)}) for {settings.controller}, "
              f"objective {settings.objective} (compiling the gradient first)")
     res = run_optimizer(study, settings, ds, start, out, resume, frames=frames, show_progress=show_progress)

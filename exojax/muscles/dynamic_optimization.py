@@ -171,13 +171,13 @@ def recruit_dynamic(tau, R, fmax, fp, mesh, w=100.0, iters=30, tau_act=TAU_ACT, 
     p, q = rate_coefficients(mesh, tau_act, tau_deact)
     Bs, ds, ws = jax.lax.stop_gradient((B, d, w))
     Q, g = _qp(mesh, Bs, ds, ws)
-    rows_s = None if limit is None else limit_rows(mesh, Bs, ds, ws, limit)
+    rows = None if limit is None else limit_rows(mesh, B, d, ws, limit)
+    rows_s = None if rows is None else rows._replace(E=jax.lax.stop_gradient(rows.E), h=jax.lax.stop_gradient(rows.h))
     x, s, z = bq.solve(Q, g, p, q, iters, rows_s)
     x, fac, kw, lam = jax.lax.stop_gradient(_polish(Q, g, p, q, x, s, z, rows_s))
     r = _half_grad(mesh, x, B, d, w)
     dc = None
-    if rows_s is not None:    # the frame rows move with the inputs: their multipliers and change
-        rows = limit_rows(mesh, B, d, ws, limit)
+    if rows is not None:    # the frame rows move with the inputs: their multipliers and change
         r = r + to_nodes(mesh, jnp.einsum("tkm,tk->tm", rows.E, lam[4]))
         c = jnp.einsum("tkm,tm->tk", rows.E, to_frames(mesh, x)) - rows.h
         dc = c - jax.lax.stop_gradient(c)

@@ -107,7 +107,7 @@ def dynamic_recruitment(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, 
     fiso (T, M) rigid-tendon F0 FL, fp (T, M) rigid-tendon passive force, l_mt / v_mt (T, M)
     muscle-tendon length and velocity; compliant (M,) bool or None for rigid tendons. w: a
     scalar or (J,) row weights; limit: None or a tuple of bounds on the |residual| of each row of
-    a group (inf: none; _group_limit), hard constraints of every solve."""
+    a group (inf: none; _group_limit), elastic constraints of the final solve."""
     fmax, fp = dynamic_capacity(tau, R, fiso, fp, l_mt, v_mt, params, groups, mesh, dt, compliant,
                                 force_velocity, w, iters, limit)
     return _grouped(groups, tau, R, fmax, fp, _dynamic_solve(mesh, iters, limit), w)
@@ -198,11 +198,11 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     frame and knee, F the axial knee joint reaction force (a joint-load term, as Moco's
     MocoJointReactionGoal; 0: the paper's cost); shank_external (T, 2, 3): the other external
     forces on each shank and foot (GRF, tibia strap; legs r, l), needed when knee_weight > 0 or
-    knee_limit is given. reserve_limit (Nm) and knee_limit (body weights), dynamic only: hard
-    bounds on every reserve torque and on each knee's |axial JRF| on every frame (constraints
-    of the QP, as Moco's path constraints), elastic: met on every frame where some recruitment
-    meets them, exceeded by the least total amount elsewhere, with a warning naming the option
-    (when the result is concrete).
+    knee_limit is given. reserve_limit (Nm) and knee_limit (body weights), dynamic only: bounds
+    on every reserve torque and on each knee's |axial JRF| on every frame (constraints of the
+    QP, as Moco's path constraints), elastic: met on every frame where some recruitment meets
+    them, exceeded by the least total amount elsewhere, with a warning naming the option (when
+    the result is concrete).
     """
     cyc = subject.cycle if frames is None else frames
     x = _arrays(subject, cyc, method, tendon, mesh, force_velocity)
