@@ -42,11 +42,9 @@ def in_process_warm():
         warnings.simplefilter("ignore")
         study = Study(prepare(lead_in=1.0), 0.001)
     design = default_design()
-    for c in CASES:
-        study.run(c, design)
+    study.run_cases(CASES, design)
     t = time.perf_counter()
-    for c in CASES:
-        study.run(c, design)
+    study.run_cases(CASES, design)
     return time.perf_counter() - t
 
 

@@ -179,3 +179,21 @@ def test_activation_dynamics_hold_in_every_case(motion, request):
         rise, fall = violation(a, study.dt)
         assert max(rise.max(), fall.max()) < 1e-12, case
         assert a.min() >= 0.0 and a.max() <= 1.0
+
+
+def test_concurrent_cases_equal_one_after_another(default_cases):
+    """Study.run_cases (one thread per case) gives each case exactly what Study.run gives alone."""
+    import numpy as np
+
+    from exojax.exo.design import default_design
+    sub, _, study = default_cases
+    cases = ("noexo", "passive", "mic", "mac")
+    together = study.run_cases(cases, default_design())
+    for c in cases:
+        alone = study.run(c, default_design())
+        for key in ("tau", "knee_jrf", "knee_jrf_r"):
+            np.testing.assert_array_equal(together[c][key], alone[key], err_msg=f"{c} {key}")
+        np.testing.assert_array_equal(together[c]["recruitment"].activation, alone["recruitment"].activation)
+        if c != "noexo":
+            np.testing.assert_array_equal(together[c]["exo"].q, alone["exo"].q)
+            assert together[c]["transient"] == alone["transient"]

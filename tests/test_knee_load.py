@@ -163,9 +163,9 @@ def test_study_names_the_case_of_an_unmet_limit(default, monkeypatch):
     mod = importlib.import_module("exojax.studies.study")
     real = mod.muscle_recruitment
 
-    def warn_then_recruit(*args, **kw):
-        warnings.warn("--reserve-limit 1: exceeded on 3 of 675 frames")
-        return real(*args, **kw)
+    def warn_then_recruit(*args, warn, **kw):
+        warn("--reserve-limit 1: exceeded on 3 of 675 frames")
+        return real(*args, warn=warn, **kw)
     monkeypatch.setattr(mod, "muscle_recruitment", warn_then_recruit)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -141,12 +141,10 @@ def _compare(tmp, study, res):
     sub = study.subject
     runs = {}
     for label, d in (("start", res.start), ("optimized", res.design)):
-        for c in CASES:
-            if c == "noexo" and label == "optimized":
-                runs[(c, label)] = runs[(c, "start")]
-                continue
-            progress(f"compare: {c} with the {label} design")
-            runs[(c, label)] = study.run(c, d)
+        cases = CASES if label == "start" else [c for c in CASES if c != "noexo"]
+        progress(f"compare: {', '.join(cases)} with the {label} design")
+        runs.update({(c, label): r for c, r in study.run_cases(cases, d).items()})
+    runs[("noexo", "optimized")] = runs[("noexo", "start")]
     summ = {k: case_summary(sub, r) for k, r in runs.items()}
     lines = ["# Start vs optimized design", "",
              (f"Controller optimized for: {res.settings.controller}; objective {res.settings.objective}; "

@@ -50,11 +50,10 @@ def main(args):
     study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf, **recruitment_options(args))
     source = str(args.design) if args.design else None
     threads = study.prefetch(cases, design, source)
-    results = {}
     try:
-        for c in cases:
-            progress(f"case {c}" + (" (hybrid simulation)" if c in exo_cases else ""))
-            results[c] = study.run(c, design, source)
+        progress(f"case{'s' * (len(cases) > 1)} {', '.join(cases)}"
+                 + (f" (hybrid simulation{'s' * (len(exo_cases) > 1)})" if exo_cases else ""))
+        results = study.run_cases(cases, design, source, done=lambda c: progress(f"case {c} done"))
     finally:
         for t in threads:     # no exit while a compile is running
             t.join()

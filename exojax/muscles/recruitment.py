@@ -183,7 +183,7 @@ def _arrays(subject, cyc, method, tendon, mesh, force_velocity):
 
 def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="static",
                        tendon="compliant", mesh=MESH, chunk=None, reserve_weight=100.0, knee_weight=0.0,
-                       shank_external=None, reserve_limit=None, knee_limit=None):
+                       shank_external=None, reserve_limit=None, knee_limit=None, warn=warnings.warn):
     """Recruitment over the moving leg coordinates (both legs, all 80 muscles), on the reported
     cycle (or the track ``frames`` slice); tau has one row per frame.
 
@@ -202,7 +202,7 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     on every reserve torque and on each knee's |axial JRF| on every frame (constraints of the
     QP, as Moco's path constraints), elastic: met on every frame where some recruitment meets
     them, exceeded by the least total amount elsewhere, with a warning naming the option (when
-    the result is concrete).
+    the result is concrete) through warn(message).
     """
     cyc = subject.cycle if frames is None else frames
     x = _arrays(subject, cyc, method, tendon, mesh, force_velocity)
@@ -228,11 +228,11 @@ def muscle_recruitment(subject, tau, force_velocity=True, frames=None, method="s
     else:
         out = _dynamic_jit(tau, **x, w=w, limit=_group_limit(x["groups"], limit))
     if limit is not None:
-        _check_limits(out.residual, limit, J, subject.track.time[cyc])
+        _check_limits(out.residual, limit, J, subject.track.time[cyc], warn)
     return out._replace(residual=out.residual[:, :J]) if knee else out
 
 
-def _check_limits(residual, limit, J, time):
+def _check_limits(residual, limit, J, time, warn):
     """Warn (naming the option) when a concrete solution exceeds a limit: no recruitment meets
     it on those frames (the elastic rows' least total excess)."""
     if isinstance(residual, jax.core.Tracer):
@@ -244,7 +244,7 @@ def _check_limits(residual, limit, J, time):
         if b.any():
             r = np.where(b, res[:, cols], 0.0)
             t, j = np.unravel_index(np.argmax(r), r.shape)
-            warnings.warn(f"{name} {limit[cols][j]:g}: exceeded on {int(b.any(1).sum())} of {len(b)} frames, "
+            warn(f"{name} {limit[cols][j]:g}: exceeded on {int(b.any(1).sum())} of {len(b)} frames, "
                           f"up to {r[t, j]:.4g} at t = {time[t]:.3f} s: no recruitment meets it there "
                           "(the least total excess; exojax.muscles.bounds gives the floor)")
 
