@@ -10,6 +10,8 @@ import tempfile
 import time
 import warnings
 
+WARM_REPEATS = 7   # the warm time varies most between runs: its median and range are printed
+
 
 def run_cli(cache, out):
     """Wall time of one `exojax run`, and when (s from the start) each progress line came."""
@@ -43,9 +45,12 @@ def in_process_warm():
         study = Study(prepare(lead_in=1.0), 0.001)
     design = default_design()
     study.run_cases(CASES, design)
-    t = time.perf_counter()
-    study.run_cases(CASES, design)
-    return time.perf_counter() - t
+    times = []
+    for _ in range(WARM_REPEATS):
+        t = time.perf_counter()
+        study.run_cases(CASES, design)
+        times.append(time.perf_counter() - t)
+    return sorted(times)
 
 
 def main():
@@ -58,7 +63,8 @@ def main():
           f"second run {second:.1f} s (target <= 10); cold/second {cold / second:.1f}x")
     print("cold run, by phase:\n" + phases(cold, cold_marks))
     print("second run, by phase:\n" + phases(second, second_marks))
-    print(f"four cases in one process, warm: {warm:.2f} s (target <= 0.5)")
+    print(f"four cases in one process, warm: median {warm[len(warm) // 2]:.2f} s of {len(warm)} "
+          f"(target <= 0.5; {warm[0]:.2f}-{warm[-1]:.2f} s)")
 
 
 if __name__ == "__main__":

@@ -3,4 +3,5 @@ import sys
 
 
 def progress(msg):
-    print(f"exojax: {msg}", file=sys.stderr, flush=True)
+    sys.stderr.write(f"exojax: {msg}\n")    # one write: lines from the cases' threads stay whole
+    sys.stderr.flush()

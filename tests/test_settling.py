@@ -19,31 +19,48 @@ def setup():
     return study, default_design()
 
 
-def test_strap_stiffness_matches_finite_differences(setup):
-    """At assembly (zero strap force) K = -d tau_S / d q_exo exactly: central differences of the
-    straps' generalized force on the exo joints, the human held still."""
+@pytest.mark.parametrize("frame, changed", [(0, False), (400, True)])
+def test_strap_modes_match_mjx_and_finite_differences(setup, frame, changed):
+    """The MuJoCo C strap-mode matrices against the hybrid step's own (MJX) exo: M its mass
+    matrix; K = -d tau_S / d q_exo and C = -d tau_S / d qd_exo by central differences of the
+    straps' generalized force on the exo joints, the human held still, the exo assembled onto
+    the human at that frame (zero strap force: K is then exact); the paper's design and one with
+    other link lengths, offsets, masses, sites and straps."""
     from exojax.exo.hybrid import exo_arrays, exo_kinematics, initial_state, strap_sites, strap_terms
-    from exojax.exo.settling import strap_mode_matrices
+    from exojax.exo.model import exo_mjmodel
+    from exojax.exo.settling import StrapModes, design_bodies
     study, design = setup
+    if changed:
+        design = jax.tree_util.tree_map(lambda a: np.array(a, float), design)
+        g = design["geometry"]
+        g["femur_length"], g["hip_lateral"], g["femur_com"] = 0.03, 0.15, np.array([0.01, -0.45, 0.0])
+        design["mass"]["tibia"] = 2.5
+        design["strap_site"]["tibia"] = np.array([0.01, 0.4, 0.0])
+        design["strap"]["femur"]["k"] = design["strap"]["femur"]["k"] * np.array([0.5, 2.0, 1.5])
     st = study.static
-    x = jax.tree_util.tree_map(lambda a: a[0], study.inputs)
+    x = jax.tree_util.tree_map(lambda a: a[frame], study.inputs)
     x = x._replace(body_vel=jnp.zeros_like(x.body_vel), root_qvel=jnp.zeros(6), exo_qd=jnp.zeros(6))
     exo_sites = initial_state(design, st, x)[1]
     mx = exo_arrays(st.mx, design, st.fit)
     sites = strap_sites(design, st)
 
     @jax.jit
-    def tau_s(q):
-        ex = exo_kinematics(mx, jnp.concatenate([x.root_qpos, q]), jnp.zeros(12))
+    def tau_s(q, qd):
+        ex = exo_kinematics(mx, jnp.concatenate([x.root_qpos, q]), jnp.concatenate([jnp.zeros(6), qd]))
         _, Fw, _, Je = strap_terms(design, x, ex, mx, sites, exo_sites)
-        return jnp.einsum("kvi,ki->v", Je, Fw)[6:]
+        return jnp.einsum("kvi,ki->v", Je, Fw)[6:], ex.M[6:, 6:]
 
-    assert float(jnp.max(jnp.abs(tau_s(x.exo_q)))) < 1e-8     # assembled at zero strap force
+    q, z = x.exo_q, jnp.zeros(6)
+    assert float(jnp.max(jnp.abs(tau_s(q, z)[0]))) < 1e-8     # assembled at zero strap force
     h = 1e-6
-    fd = np.stack([(tau_s(x.exo_q + h * e) - tau_s(x.exo_q - h * e)) / (2 * h) for e in jnp.eye(6)], axis=1)
-    M, K, C = strap_mode_matrices(design, st, x, exo_sites)
-    np.testing.assert_allclose(np.asarray(K), -fd, rtol=1e-5, atol=1e-5 * np.abs(fd).max())
-    assert np.all(np.linalg.eigvalsh(np.asarray(M)) > 0) and np.all(np.linalg.eigvalsh(np.asarray(C)) >= -1e-9)
+    fd_k = np.stack([(tau_s(q + h * e, z)[0] - tau_s(q - h * e, z)[0]) / (2 * h) for e in jnp.eye(6)], axis=1)
+    fd_c = np.stack([(tau_s(q, h * e)[0] - tau_s(q, -h * e)[0]) / (2 * h) for e in jnp.eye(6)], axis=1)
+    xn = jax.tree_util.tree_map(np.asarray, x)
+    M, K, C = StrapModes(exo_mjmodel(), design_bodies(st), design, xn).matrices(xn)
+    np.testing.assert_allclose(M, np.asarray(tau_s(q, z)[1]), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(K, -fd_k, rtol=1e-5, atol=1e-5 * np.abs(fd_k).max())
+    np.testing.assert_allclose(C, -fd_c, rtol=1e-5, atol=1e-5 * np.abs(fd_c).max())
+    assert np.all(np.linalg.eigvalsh(M) > 0) and np.all(np.linalg.eigvalsh(C) >= -1e-9)
 
 
 def test_lead_in_settles_the_passive_exo(setup):

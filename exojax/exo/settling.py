@@ -3,53 +3,102 @@
 The exo starts at rest on the human (strap forces zero) and settles onto its periodic motion
 through the damped strap springs. Linearized about a frame, the exo joints obey
 M q'' + C q' + K q = 0 with K = sum_k J_k^T R_k diag(k) R_k^T J_k (C likewise with the damping):
-the slowest decay rate among its modes bounds how long the transient lasts.
+the slowest decay rate among its modes bounds how long the transient lasts. The matrices come
+from MuJoCo C on the exo model with the design's bodies (a compiled MJX program for them cost a
+cold run 5-8 s of compile); tests/test_settling.py checks them against MJX's mass matrix and
+finite differences of the hybrid step's strap forces.
 """
 from __future__ import annotations
 
+import threading
+
 import jax
-import jax.numpy as jnp
+import mujoco
 import numpy as np
 
-from exojax.exo.hybrid import STRAPS, exo_arrays, exo_kinematics, initial_state, strap_sites, strap_terms
-from exojax.stored import stored_jit
+from exojax.exo.hybrid import STRAP_EXO_BODY, STRAPS, exo_arrays, strap_sites
+from exojax.human.track import LOAD_BODIES
+
+_BODY_FIELDS = ("body_pos", "body_quat", "body_ipos", "body_iquat", "body_mass", "body_inertia")
 
 
-def strap_mode_matrices(design, static, x, exo_sites):
-    """(M, K, C) 6 x 6 exo-joint mass, strap stiffness and strap damping matrices at frame x."""
-    mx = exo_arrays(static.mx, design, static.fit)
-    ex = exo_kinematics(mx, jnp.concatenate([x.root_qpos, x.exo_q]), jnp.concatenate([x.root_qvel, x.exo_qd]))
-    Je = strap_terms(design, x, ex, mx, strap_sites(design, static), exo_sites)[3]
-    K = C = jnp.zeros((6, 6))
-    for k, name in enumerate(STRAPS):
-        st = design["strap"][name.split("_")[0]]
-        JR = Je[k][6:] @ x.seg_R[k]                       # (6 exo joints, 3 strap axes)
-        K = K + JR @ jnp.diag(jnp.asarray(st["k"])) @ JR.T
-        C = C + JR @ jnp.diag(jnp.asarray(st["c"])) @ JR.T
-    return ex.M[6:, 6:], K, C
+def design_bodies(static):
+    """design -> (the exo model's body arrays for it, human-side strap sites): one small jit."""
+    def bodies(design):
+        mx = exo_arrays(static.mx, design, static.fit)
+        return {f: getattr(mx, f) for f in _BODY_FIELDS}, strap_sites(design, static)
+    return jax.jit(bodies)
 
 
-def decay_rate_fn(static, inputs, frames=None):
+class StrapModes:
+    """The linearized exo + straps of one design at frames of the inputs, on a MuJoCo C model.
+
+    model: the exo MjModel (exojax.exo.model.exo_mjmodel()), overwritten with the design's
+    bodies; x0: the first frame (where the exo is assembled onto the human)."""
+
+    def __init__(self, model, bodies, design, x0):
+        arrays, sites = bodies(design)
+        for f, v in arrays.items():
+            getattr(model, f)[:] = np.asarray(v)
+        model.body_sameframe[:] = 0    # inertial frames moved: MuJoCo's shortcuts no longer hold
+        model.body_simple[:] = 0
+        model.dof_simplenum[:] = 0
+        self.m, self.d = model, mujoco.MjData(model)
+        self.sites = np.asarray(sites)
+        self.k = {s: np.asarray(design["strap"][s]["k"], float) for s in ("femur", "tibia")}
+        self.c = {s: np.asarray(design["strap"][s]["c"], float) for s in ("femur", "tibia")}
+        self._pose(x0)
+        # exo-side strap points in their bodies' frames: on the human's at the first frame
+        self.local = [self.d.xmat[STRAP_EXO_BODY[n]].reshape(3, 3).T
+                      @ (self._human_point(x0, k) - self.d.xpos[STRAP_EXO_BODY[n]]) for k, n in enumerate(STRAPS)]
+
+    def _pose(self, x):
+        self.d.qpos[:] = np.concatenate([x.root_qpos, x.exo_q])
+        mujoco.mj_kinematics(self.m, self.d)
+        mujoco.mj_comPos(self.m, self.d)
+
+    def _human_point(self, x, k):
+        return x.body_pos[LOAD_BODIES.index(STRAPS[k])] + x.seg_R[k] @ self.sites[k]
+
+    def matrices(self, x):
+        """(M, K, C) 6 x 6 exo-joint mass, strap stiffness and strap damping matrices at frame x."""
+        m, d = self.m, self.d
+        self._pose(x)
+        mujoco.mj_crb(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        K, C = np.zeros((6, 6)), np.zeros((6, 6))
+        jacp = np.zeros((3, m.nv))
+        for k, name in enumerate(STRAPS):
+            b = STRAP_EXO_BODY[name]
+            point = d.xpos[b] + d.xmat[b].reshape(3, 3) @ self.local[k]
+            mujoco.mj_jac(m, d, jacp, None, point, b)
+            JR = jacp[:, 6:].T @ x.seg_R[k]                   # (6 exo joints, 3 strap axes)
+            seg = name.split("_")[0]
+            K += (JR * self.k[seg]) @ JR.T
+            C += (JR * self.c[seg]) @ JR.T
+        return M[6:, 6:], K, C
+
+
+def decay_rate_fn(model, static, inputs, frames=None):
     """design -> smallest modal decay rate (1/s, -Re of the eigenvalues of the linearized exo +
-    straps) over the given frames of the inputs (default: ten evenly spaced frames). The matrices
-    are one compiled function of the design; the 12 x 12 eigenproblems run in numpy."""
+    straps) over the given frames of the inputs (default: ten evenly spaced frames). model: the
+    exo MjModel (kept for this function; calls are serialized)."""
     T = len(inputs.exo_q)
     frames = np.linspace(0, T - 1, 10).astype(int) if frames is None else np.asarray(frames)
-    xs = jax.tree_util.tree_map(lambda a: a[frames], inputs)
-    x0 = jax.tree_util.tree_map(lambda a: a[0], inputs)
-
-    def modes(design):
-        exo_sites = initial_state(design, static, x0)[1]
-        return jax.vmap(lambda x: strap_mode_matrices(design, static, x, exo_sites))(xs)
-    matrices = stored_jit(modes, "strap_modes", closure=(static, xs, x0))
+    xs = [jax.tree_util.tree_map(lambda a, i=i: np.asarray(a[i]), inputs) for i in frames]
+    x0 = jax.tree_util.tree_map(lambda a: np.asarray(a[0]), inputs)
+    bodies, lock = design_bodies(static), threading.Lock()
 
     def rate(design):
-        rates = []
-        for M, K, C in zip(*(np.asarray(m) for m in matrices(design))):
-            A = np.block([[np.zeros((6, 6)), np.eye(6)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
-            rates.append(-np.linalg.eigvals(A).real.max())
+        with lock:
+            modes = StrapModes(model, bodies, design, x0)
+            rates = []
+            for x in xs:
+                M, K, C = modes.matrices(x)
+                A = np.block([[np.zeros((6, 6)), np.eye(6)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+                rates.append(-np.linalg.eigvals(A).real.max())
         return float(min(rates))
-    rate.prefetch = matrices.prefetch    # compile in the background (exojax.stored)
     return rate
 
 

@@ -39,11 +39,12 @@ class Study:
         self.reserve_weight = reserve_weight   # w of the recruitment cost sum a^2 + w |C|^2
         self.knee_weight = knee_weight   # knee-load term of the cost (0: the paper's)
         self.reserve_limit, self.knee_limit = reserve_limit, knee_limit   # limits (dynamic)
-        self.static = make_static(subject, mjx.put_model(exo_mjmodel()))
+        exo_model = exo_mjmodel()
+        self.static = make_static(subject, mjx.put_model(exo_model))
         self.inputs = make_inputs(subject)
         self._sim = {}
         self._any = None   # the cases' simulator (_simulate_case)
-        self._decay_rate = decay_rate_fn(self.static, self.inputs)
+        self._decay_rate = decay_rate_fn(exo_model, self.static, self.inputs)
         self._rates = {}   # design -> slowest strap-mode decay rate
 
     def simulator(self, controller):
@@ -77,8 +78,7 @@ class Study:
         if not any(c in CONTROLLERS for c in cases):
             return []
         check_fit(design, self.static.fit, source or "paper design")
-        return [self._case_simulator().prefetch(design, self.inputs, jnp.int32(0)),
-                self._decay_rate.prefetch(design)]
+        return [self._case_simulator().prefetch(design, self.inputs, jnp.int32(0))]
 
     def run(self, case, design, source=None):
         """One case. source: the design's file (None: the paper's design), named by errors."""
