@@ -162,9 +162,8 @@ def test_unmet_limits_warn_with_the_frames():
     from exojax.muscles.recruitment import _check_limits
     res = np.zeros((10, 3))
     res[4, 1], res[7, 2] = 40.0, -0.2
-    with pytest.warns(UserWarning) as w:
-        _check_limits(res, (32.0, 32.0, 0.1), 2, np.arange(10) * 0.01)
-    msg = [str(x.message) for x in w]
+    msg = []
+    _check_limits(res, (32.0, 32.0, 0.1), 2, np.arange(10) * 0.01, msg.append)
     assert msg[0].startswith("--reserve-limit 32: exceeded on 1 of 10 frames, up to 40 at t = 0.040 s")
     assert msg[1].startswith("--knee-limit 0.1: exceeded on 1 of 10 frames, up to 0.2 at t = 0.070 s")
 

@@ -91,6 +91,8 @@ class Study:
         case's error (in case order) is raised. done(case): called as each case finishes."""
         for c in cases:
             self._warn_step(c)
+        if any(c in CONTROLLERS for c in cases):
+            self._case_simulator()    # one simulator shared by the threads (it compiles once)
 
         def one(c):
             out = self._run(c, design, source)
