@@ -37,13 +37,12 @@ def phases(wall, marks):
 
 def in_process_warm():
     from exojax.exo.design import default_design
-    from exojax.human.subject import prepare
     from exojax.studies import CASES
-    from exojax.studies.study import Study
+    from exojax.studies.study import Study, prepare_subject
+    design = default_design()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        study = Study(prepare(lead_in=1.0), 0.001)
-    design = default_design()
+        study = Study(prepare_subject(design=design), 0.001)    # as exojax run: --lead-in auto
     study.run_cases(CASES, design)
     times = []
     for _ in range(WARM_REPEATS):

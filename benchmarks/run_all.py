@@ -254,7 +254,7 @@ def main():
               f"(load average at the start: {os.getloadavg()[0]:.1f})."), ""]
     rep = Report(args.out, header)
     from exojax.studies.sweep import Engine, Setup
-    engine = Engine(Setup())                 # exojax sweep's defaults: dt 1 ms, 1 s lead-in
+    engine = Engine(Setup())                 # exojax sweep's defaults: dt 1 ms, lead-in auto
     study = engine.study
     ints = lambda s: [int(v) for v in s.split(",") if v]
 

@@ -515,10 +515,14 @@ def test_bad_recruitment_method_is_one_line(capsys, tmp_path):
     "rigid",
     pytest.param("compliant", marks=pytest.mark.xfail(strict=True, reason=(
         "the two-pass compliant-tendon recruitment is rough in the design: central differences "
-        "range 0.327-0.346 over h = 1e-2..1e-4 around an analytic 0.344 (rigid: 0.51225-0.51230)")))])
+        "range -0.00033..-0.0089 over h = 1e-2..1e-4 around an analytic -0.00890 (rigid: "
+        "-0.018929..-0.018937 at h = 3e-3..1e-3 around -0.018938)")))])
 def test_design_gradient_through_dynamic_recruitment(tendon):
     """d/d(femur strap stiffness) of MAC's smooth peak activation (hybrid simulation -> dynamic
-    recruitment), default motion, a short horizon: float64 central differences to 1e-4."""
+    recruitment), default motion, 100 frames after a 0.5 s lead-in and 40 ms: float64 central
+    differences to 1e-4. (Right after the start the exo is still settling from the standing
+    fit, actuators clamp at +-4000 N and the objective is rough: differences there range
+    -0.090..-0.127 over h = 1e-2..1e-4.)"""
     import warnings
 
     from exojax.exo.design import default_design
@@ -527,8 +531,9 @@ def test_design_gradient_through_dynamic_recruitment(tendon):
     from exojax.studies.study import Study
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sub = prepare(dt=0.001)
-    f = design_objective(Study(sub, 0.001), "mac", frames=slice(40, 140), method="dynamic", tendon=tendon)
+        sub = prepare(dt=0.001, lead_in=0.5)
+    f = design_objective(Study(sub, 0.001), "mac", frames=slice(sub.n_lead + 40, sub.n_lead + 140),
+                         method="dynamic", tendon=tendon)
     base = default_design()
 
     def loss(log_k):
@@ -538,8 +543,9 @@ def test_design_gradient_through_dynamic_recruitment(tendon):
     vg = jax.jit(jax.value_and_grad(loss))     # one compile for the derivative and the differences
     g = float(vg(0.0)[1])
     fj = lambda x: vg(x)[0]  # noqa: E731
-    # the solver leaves ~1e-8 of noise in f: central differences drift below h ~ 3e-5, while at
-    # h = 3e-4 (rigid) they agree with the analytic derivative to 3e-5 relative
-    h = 3e-4
+    # the solver leaves ~1e-8 of noise in f: central differences drift below h ~ 3e-4; at
+    # h = 1e-3 (rigid) they agree with the analytic derivative to 3e-5 relative (3e-3: 5e-4, the
+    # curvature)
+    h = 1e-3
     fd = (float(fj(h)) - float(fj(-h))) / (2 * h)
     assert abs(g - fd) <= 1e-4 * abs(fd) and abs(fd) > 0, (g, fd)

@@ -291,6 +291,7 @@ _ARG = st.one_of(
                         st.floats().map(repr))),
     st.tuples(st.just("--case"), st.sampled_from(["noexo", "passive", "mic", "mac", "turbo", "", "MIC"])),
     st.tuples(st.just("--recruitment"), st.sampled_from(["static", "dynamic", "Static", ""])),
+    st.tuples(st.just("--lead-in"), st.sampled_from(["auto", "Auto", "-0.1", "0"])),
     st.tuples(st.sampled_from(["--motion", "--grf", "--model", "--design"]),
               st.sampled_from(["missing.mot", ".", "file.txt"])),
     st.tuples(st.sampled_from(["--out"]), st.sampled_from(["out", "file.txt", "file.txt/sub", "a/b/c"])),

@@ -35,8 +35,7 @@ def step_fn(setup):
         mx = exo_arrays(st.mx, design, st.fit)
         acts = actuator_points(design, st.fit)
         sites = hybrid.strap_sites(design, st)
-        x0 = jax.tree_util.tree_map(lambda a: a[0], inputs)
-        _, exo_sites = hybrid.initial_state(design, st, x0)
+        exo_sites = hybrid.fitted_sites(design, st)
         out, _ = hybrid.hybrid_step(design, st, "passive", mx, acts, sites, exo_sites, state, x, FA)
         return out, exo_sites, acts
     return jax.jit(run)

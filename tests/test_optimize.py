@@ -140,6 +140,8 @@ def test_bad_checkpoints(capsys, tmp_path, checkpoint):
 # --- acceptance: the written design, run again by exojax run ---------------------------------
 
 STEPS, LR = 8, 0.1       # a short run that meets the acceptance targets on the default cycle
+LEAD_IN = ("--lead-in", "1.0")   # one lead-in for the optimizer and the runs that check its design
+                                 # (auto would take each design's own settling time)
 LIMITS = {"femur": 600.0, "tibia": 500.0, "actuator": 4000.0}
 
 
@@ -156,12 +158,13 @@ def _ok(r):
 
 
 def _optimize(out, extra=(), steps=STEPS):
-    return ["optimize", "--steps", str(steps), "--lr", str(LR), "--patience", "100", "--out", str(out), *extra]
+    return ["optimize", "--steps", str(steps), "--lr", str(LR), "--patience", "100", "--out", str(out), *LEAD_IN,
+            *extra]
 
 
 def _mac(out, design=None, extra=()):
     """exojax run --case mac [--design]: summary.json's mac case and peak strap magnitudes from mac_exo.csv."""
-    r = _cli(["run", "--case", "mac", "--out", str(out), *extra] + (["--design", str(design)] if design else []))
+    r = _cli(["run", "--case", "mac", "--out", str(out), *LEAD_IN, *extra] + (["--design", str(design)] if design else []))
     _ok(r)
     mac = json.loads((out / "summary.json").read_text())["cases"]["mac"]
     exo = np.genfromtxt(out / "mac_exo.csv", delimiter=",", names=True)
@@ -219,9 +222,9 @@ def test_written_design_is_what_exojax_run_measures(default_run, default_mac):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured: MAC's femur strap force peaks with the knee assist in mid-stance (988 N on the paper's "
-    "design); this test's 8 steps bring it to 904 N (mean true peak of the six muscles +1.5 %), 25 "
-    "steps to 818 N (+3.4 %, 0.410 -> 0.424): the comfort limits and the 10 % activation target conflict "
+    "measured: MAC's femur strap force peaks with the knee assist in mid-stance (961 N on the paper's "
+    "design); this test's 8 steps bring it to 896 N (mean true peak of the six muscles +0.3 %), 25 "
+    "steps to 760 N (+2.1 %, 0.480 -> 0.490): the comfort limits and the 10 % activation target conflict "
     "within this design space (see README, Design optimization)"))
 def test_acceptance_targets_on_the_default_cycle(default_mac):
     _accept(*default_mac)
@@ -269,7 +272,7 @@ def subject19_mac(tmp_path_factory):
 @pytest.mark.shared
 @needs_shared
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured with 25 steps (experiments/optimize_design.py, README): mean true peak 0.511 -> 0.497 "
-    "(-2.6 %), femur strap 846 -> 745 N, still above the 600 N comfort limit; lowering it costs assist"))
+    "measured with 25 steps (experiments/optimize_design.py, README): mean true peak 0.542 -> 0.525 "
+    "(-3.1 %), femur strap 842 -> 700 N, still above the 600 N comfort limit; lowering it costs assist"))
 def test_subject19_written_design_lowers_mac_peaks(subject19_mac):
     _accept(*subject19_mac)

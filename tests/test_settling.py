@@ -23,10 +23,10 @@ def setup():
 def test_strap_modes_match_mjx_and_finite_differences(setup, frame, changed):
     """The MuJoCo C strap-mode matrices against the hybrid step's own (MJX) exo: M its mass
     matrix; K = -d tau_S / d q_exo and C = -d tau_S / d qd_exo by central differences of the
-    straps' generalized force on the exo joints, the human held still, the exo assembled onto
-    the human at that frame (zero strap force: K is then exact); the paper's design and one with
+    straps' generalized force on the exo joints, the human held still, the straps fitted at
+    that frame (zero strap force: K is then exact); the paper's design and one with
     other link lengths, offsets, masses, sites and straps."""
-    from exojax.exo.hybrid import exo_arrays, exo_kinematics, initial_state, strap_sites, strap_terms
+    from exojax.exo.hybrid import exo_arrays, exo_kinematics, fitted_sites, strap_sites, strap_terms
     from exojax.exo.model import exo_mjmodel
     from exojax.exo.settling import StrapModes, design_bodies
     study, design = setup
@@ -40,7 +40,7 @@ def test_strap_modes_match_mjx_and_finite_differences(setup, frame, changed):
     st = study.static
     x = jax.tree_util.tree_map(lambda a: a[frame], study.inputs)
     x = x._replace(body_vel=jnp.zeros_like(x.body_vel), root_qvel=jnp.zeros(6), exo_qd=jnp.zeros(6))
-    exo_sites = initial_state(design, st, x)[1]
+    exo_sites = fitted_sites(design, st, x)
     mx = exo_arrays(st.mx, design, st.fit)
     sites = strap_sites(design, st)
 
@@ -56,28 +56,38 @@ def test_strap_modes_match_mjx_and_finite_differences(setup, frame, changed):
     fd_k = np.stack([(tau_s(q + h * e, z)[0] - tau_s(q - h * e, z)[0]) / (2 * h) for e in jnp.eye(6)], axis=1)
     fd_c = np.stack([(tau_s(q, h * e)[0] - tau_s(q, -h * e)[0]) / (2 * h) for e in jnp.eye(6)], axis=1)
     xn = jax.tree_util.tree_map(np.asarray, x)
-    M, K, C = StrapModes(exo_mjmodel(), design_bodies(st), design, xn).matrices(xn)
+    M, K, C = StrapModes(exo_mjmodel(), design_bodies(st)(design), design, xn).matrices(xn)
     np.testing.assert_allclose(M, np.asarray(tau_s(q, z)[1]), rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(K, -fd_k, rtol=1e-5, atol=1e-5 * np.abs(fd_k).max())
     np.testing.assert_allclose(C, -fd_c, rtol=1e-5, atol=1e-5 * np.abs(fd_c).max())
     assert np.all(np.linalg.eigvalsh(M) > 0) and np.all(np.linalg.eigvalsh(C) >= -1e-9)
 
 
-def test_lead_in_settles_the_passive_exo(setup):
-    """The default 1 s lead-in is many time constants of the slowest strap mode, and the passive
-    exo's state comes back to where it started the cycle."""
+def test_auto_lead_in_settles_without_moving_the_results(setup):
+    """--lead-in auto picks the shortest multiple of 50 ms after which the slowest strap mode
+    leaves <= 0.1 % of the start-up transient; the passive exo then comes back to where it started
+    the cycle, and its strap forces over the cycle are those of a 1 s lead-in (the straps are
+    fitted at the cycle's first frame whatever the lead-in) to what the transients leave."""
+    from exojax.exo.settling import settle
     from exojax.human.subject import prepare
     from exojax.studies.study import Study
     _, design = setup
+    dt = 0.002
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        study = Study(prepare(dt=0.002, lead_in=1.0), 0.002)
-    r = study.run("passive", design)["transient"]
-    assert 5.0 < r["slowest_strap_mode_per_s"] < 100.0
-    assert r["lead_in_s"] == pytest.approx(1.0, abs=1e-3) and r["transient_left"] < 1e-4
-    peak = float(np.abs(np.asarray(study.run("passive", design)["exo"].strap)).max())
-    assert r["periodicity"]["exo_deviation_rad"] < np.deg2rad(0.1)
-    assert r["periodicity"]["strap_force_n"] < 0.01 * peak
+        full = prepare(dt=dt, lead_in=1.0)
+        auto = settle(full, design, dt)
+        r_full, r_auto = (Study(s, dt).run("passive", design) for s in (full, auto))
+    tr = r_auto["transient"]
+    rate, lead = tr["slowest_strap_mode_per_s"], tr["lead_in_s"]
+    assert 5.0 < rate < 100.0 and lead == pytest.approx(auto.n_lead * dt)
+    assert lead == pytest.approx(0.05 * round(lead / 0.05), abs=1e-9) and lead < 1.0
+    assert tr["transient_left"] <= 1e-3 < np.exp(-rate * (lead - 0.05))
+    strap, strap_full = np.asarray(r_auto["exo"].strap), np.asarray(r_full["exo"].strap)
+    peak = float(np.abs(strap_full).max())
+    assert tr["periodicity"]["exo_deviation_rad"] < np.deg2rad(0.1)
+    assert tr["periodicity"]["strap_force_n"] < 0.01 * peak
+    assert np.abs(strap - strap_full).max() < 1e-3 * peak     # what 0.1 % of a transient of peak size leaves
 
 
 def test_short_lead_in_warns():

@@ -48,6 +48,22 @@ def add_human_options(p):
     p.add_argument("--design", type=Path, help="JSON file overriding exoskeleton design parameters")
 
 
+def lead_in(text):
+    """argparse type of --lead-in: 'auto' or a finite number of seconds."""
+    return text if text == "auto" else finite(text)
+
+
+def add_lead_in_option(p):
+    p.add_argument("--lead-in", type=lead_in, default="auto", metavar="S|auto",
+                   help="simulated time before the reported gait cycle (exo start-up transient), s; auto "
+                        "(default): the design's slowest strap mode settled to 0.1 %%, at most 1 s")
+
+
+def check_lead_in(value):
+    if value != "auto" and not value >= 0:
+        raise InputError("--lead-in", f"lead-in must be >= 0 s or auto, got {value}")
+
+
 def add_recruitment_options(p):
     """Muscle recruitment options, shared by run, sweep, optimize and render."""
     p.add_argument("--recruitment", default="static",

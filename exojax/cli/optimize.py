@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exojax.cli import add_recruitment_options, recruitment_options
+from exojax.cli import add_lead_in_option, add_recruitment_options, check_lead_in, recruitment_options
 from exojax.errors import InputError
 
 
@@ -36,8 +36,7 @@ def add_arguments(p):
     p.add_argument("--out", type=Path, default=Path("results/optimize"), help="output directory")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in DIR/ckpt")
     p.add_argument("--no-compare", action="store_true", help="skip the before/after four-case study")
-    p.add_argument("--lead-in", type=float, default=1.0,
-                   help="simulated time before the reported gait cycle (exo start-up transient), s")
+    add_lead_in_option(p)
 
 
 def _split(text):
@@ -64,7 +63,7 @@ def main(args):
 
 
 def optimize(settings=None, motion=None, grf=None, mass=None, model=None, cutoff=12.0, dt=0.001,
-             lead_in=1.0, design=None, space=None, out="results/optimize", resume=False, compare=True,
+             lead_in="auto", design=None, space=None, out="results/optimize", resume=False, compare=True,
              frames=None, show_progress=True, **kw):
     """The product: optimize, then write design.json, history.csv, convergence.png and compare.md.
 
@@ -72,7 +71,6 @@ def optimize(settings=None, motion=None, grf=None, mass=None, model=None, cutoff
     design JSON path (default the paper's). Returns the studies.optimize.Result.
     """
     from exojax.exo.design import load_design
-    from exojax.human.subject import prepare
     from exojax.progress import progress
     from exojax.studies.design_space import DesignSpace
     from exojax.studies.optimize import (
@@ -82,14 +80,13 @@ def optimize(settings=None, motion=None, grf=None, mass=None, model=None, cutoff
         make_optimizer,
     )
     from exojax.studies.optimize import optimize as run_optimizer
-    from exojax.studies.study import Study
+    from exojax.studies.study import Study, prepare_subject
 
     settings = settings or Settings(**kw)
     if not settings.motion:     # what defines the subject: a checkpoint must match it to resume
         settings.motion = {"motion": str(motion), "grf": str(grf), "mass": mass, "model": str(model),
                            "cutoff": cutoff, "dt": dt, "lead_in": lead_in}
-    if not lead_in >= 0:
-        raise InputError("--lead-in", f"lead-in must be >= 0 s, got {lead_in}")
+    check_lead_in(lead_in)
     if mass is not None and not mass > 0:
         raise InputError("--mass", f"subject mass must be positive, got {mass}")
     check_settings(settings)
@@ -100,7 +97,7 @@ def optimize(settings=None, motion=None, grf=None, mass=None, model=None, cutoff
     if resume:   # validate the checkpoint before any computation
         Checkpoints(out).restore(settings, ds, make_optimizer(settings).init)
     t0 = time.perf_counter()
-    subject = prepare(motion, grf, mass, model, cutoff, dt, lead_in=lead_in)
+    subject = prepare_subject(motion, grf, mass, model, cutoff, dt, lead_in, start)
     check_settings(settings, subject.human)
     study = Study(subject, dt, **recruitment_options(settings))
     progress(f"optimizing {ds.size} parameters ({', '.join(ds.families)}) for {settings.controller}, "

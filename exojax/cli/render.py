@@ -3,7 +3,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from exojax.cli import add_recruitment_options, check_recruitment_options, finite, recruitment_options
+from exojax.cli import (
+    add_lead_in_option,
+    add_recruitment_options,
+    check_lead_in,
+    check_recruitment_options,
+    finite,
+    recruitment_options,
+)
 from exojax.errors import InputError
 from exojax.studies import CASES
 
@@ -13,8 +20,7 @@ FIGURES = ("fig1_exo.png", "fig2_assembled.png", "fig3_straps.png", "fig4_snapsh
 def add_arguments(r):
     r.add_argument("--case", default="mac", help=f"case to render ({', '.join(CASES)}); default mac")
     r.add_argument("--out", type=Path, default=Path("results/render"), help="output directory")
-    r.add_argument("--lead-in", type=finite, default=1.0,
-                   help="simulated time before the reported gait cycle (exo start-up transient), s")
+    add_lead_in_option(r)
     r.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
     add_recruitment_options(r)
@@ -34,8 +40,7 @@ def _check(args):
         raise InputError("--snapshots", f"must be 6-10 instants, got {args.snapshots}")
     if not 0.01 <= args.speed <= 4:
         raise InputError("--speed", f"playback speed must be in [0.01, 4], got {args.speed}")
-    if not args.lead_in >= 0:
-        raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
+    check_lead_in(args.lead_in)
 
 
 def _bar(desc):
@@ -53,15 +58,14 @@ def main(args):
     if not args.no_video:
         video.require_writer(args.out / "cycle.mp4")
     from exojax.exo.design import load_design
-    from exojax.human.subject import prepare
     from exojax.progress import progress
     from exojax.report import render
     from exojax.report.scene import SceneModel
-    from exojax.studies.study import Study
+    from exojax.studies.study import Study, prepare_subject
     design = load_design(args.design)
     exo = args.case != "noexo"
-    subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt,
-                      lead_in=args.lead_in if exo else 0.0)
+    subject = prepare_subject(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt, args.lead_in,
+                              design if exo else None)
     study = Study(subject, args.dt, not args.no_force_velocity, **recruitment_options(args))
     progress(f"case {args.case}" + (" (hybrid simulation)" if exo else ""))
     result = study.run(args.case, design, str(args.design) if args.design else None)

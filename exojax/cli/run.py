@@ -4,7 +4,13 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from exojax.cli import add_recruitment_options, check_recruitment_options, finite, recruitment_options
+from exojax.cli import (
+    add_lead_in_option,
+    add_recruitment_options,
+    check_lead_in,
+    check_recruitment_options,
+    recruitment_options,
+)
 from exojax.errors import InputError
 from exojax.studies import CASES
 
@@ -13,8 +19,7 @@ def add_arguments(r):
     r.add_argument("--case", action="append", help=f"case to run ({', '.join(CASES)}); repeatable; default all")
     r.add_argument("--use-measured-grf", action="store_true", help="apply the measured GRF instead of the predicted")
     r.add_argument("--out", type=Path, default=Path("results"), help="output directory")
-    r.add_argument("--lead-in", type=finite, default=1.0,
-                   help="simulated time before the reported gait cycle (exo start-up transient), s")
+    add_lead_in_option(r)
     r.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
     add_recruitment_options(r)
@@ -23,7 +28,7 @@ def add_arguments(r):
 def main(args):
     from exojax.exo.design import load_design
     from exojax.human.loads import human_loads
-    from exojax.human.subject import cycle_part, prepare
+    from exojax.human.subject import cycle_part
     from exojax.io.outputs import OutputDir, check_output_dir, write_json
     from exojax.progress import progress
     from exojax.report import summary as report
@@ -39,14 +44,13 @@ def main(args):
     if args.use_measured_grf and any(c != "noexo" for c in cases):
         raise InputError("--use-measured-grf", "measured GRF only applies to the noexo case")
     check_recruitment_options(args)
-    if not args.lead_in >= 0:
-        raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
+    check_lead_in(args.lead_in)
     design = load_design(args.design)
     t0 = time.perf_counter()
     exo_cases = [c for c in cases if c != "noexo"]
-    subject = prepare(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt,
-                      lead_in=args.lead_in if exo_cases else 0.0)
-    from exojax.studies.study import Study
+    from exojax.studies.study import Study, prepare_subject
+    subject = prepare_subject(args.motion, args.grf, args.mass, args.model, args.cutoff, args.dt, args.lead_in,
+                              design if exo_cases else None)
     study = Study(subject, args.dt, not args.no_force_velocity, args.use_measured_grf, **recruitment_options(args))
     source = str(args.design) if args.design else None
     threads = study.prefetch(cases, design, source)

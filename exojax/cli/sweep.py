@@ -5,7 +5,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from exojax.cli import add_recruitment_options, check_recruitment_options, recruitment_options
+from exojax.cli import (
+    add_lead_in_option,
+    add_recruitment_options,
+    check_lead_in,
+    check_recruitment_options,
+    recruitment_options,
+)
 from exojax.errors import InputError
 from exojax.exo.controllers import CONTROLLERS
 from exojax.studies.sweep_spec import DESIGN_LIMIT, SAMPLINGS
@@ -25,8 +31,7 @@ def add_arguments(p):
                                              "memory per design)")
     p.add_argument("--force", action="store_true", help=f"allow more than {DESIGN_LIMIT} designs")
     p.add_argument("--ray-address", help="run chunks as Ray tasks on this cluster (auto or HOST:PORT)")
-    p.add_argument("--lead-in", type=float, default=1.0,
-                   help="simulated time before the reported gait cycle (exo start-up transient), s")
+    add_lead_in_option(p)
     p.add_argument("--no-force-velocity", action="store_true",
                    help="static optimization with isometric muscle capacity F0*FL (no FV effect)")
     add_recruitment_options(p)
@@ -58,8 +63,7 @@ def main(args):
     if args.chunk is not None and args.chunk <= 0:
         raise InputError("--chunk", f"chunk size must be positive, got {args.chunk}")
     check_recruitment_options(args)
-    if not args.lead_in >= 0:
-        raise InputError("--lead-in", f"lead-in must be >= 0 s, got {args.lead_in}")
+    check_lead_in(args.lead_in)
     base, overrides = _base_design(args.design)
     spec = make_spec(args.grid, args.ranges, args.samples, args.sampling, args.seed, force=args.force,
                      base=base)

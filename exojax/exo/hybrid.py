@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from exojax._mjx import mjx
@@ -26,7 +27,9 @@ from exojax.exo.model import (
 )
 from exojax.exo.straps import displacement, strap_force
 from exojax.human.grf import predict_grf
+from exojax.human.kinematics import to_mujoco
 from exojax.human.loads import foot_points
+from exojax.human.motion import motion_coordinates
 from exojax.human.spec import SIDES
 from exojax.human.track import LOAD_BODIES
 from exojax.linalg import spd_solve
@@ -58,12 +61,21 @@ class Inputs(NamedTuple):
     exo_qdd: jnp.ndarray       # (T, 6) the human joint accelerations the exo joints follow
 
 
+class Pose(NamedTuple):
+    """One frame of the human (and the exo joints following it) with Inputs' field names."""
+    root_qpos: np.ndarray      # (7,)
+    exo_q: np.ndarray          # (6,)
+    body_pos: np.ndarray       # (K, 3)
+    seg_R: np.ndarray          # (4, 3, 3)
+
+
 class Static(NamedTuple):
     mx: object                 # mjx.Model of the exo (structure)
     fit: object                # HumanFit
     ground_z: float
     hip_knee_rows: tuple       # 8 independent-coordinate indices: hip (3) + knee, per side (r, l)
     seg_length: dict           # strap segment -> length used to place strap sites
+    fitting: Pose              # where the straps are fitted (standing_pose)
 
 
 @serializable
@@ -115,7 +127,21 @@ def make_static(subject, mx):
     fit = human_fit(h)
     seg = {f"femur_{s}": float(np.linalg.norm(fit.knee[s] - fit.hip[s])) for s in SIDES}
     seg.update({f"tibia_{s}": fit.tibia_length[s] for s in SIDES})
-    return Static(mx, fit, float(subject.ground_z), rows, seg)
+    return Static(mx, fit, float(subject.ground_z), rows, seg, standing_pose(h))
+
+
+def standing_pose(human):
+    """The human standing, every coordinate zero (the model's default pose, where an OpenSim
+    model's bushings are assembled): where the straps are fitted, so their rest points depend
+    neither on the motion nor on where its simulation starts."""
+    q = np.zeros((1, len(motion_coordinates())))
+    qpos = to_mujoco(human, q, q, q)[0][0]
+    d = mujoco.MjData(human.model)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(human.model, d)
+    qind = np.concatenate([np.zeros(6), qpos[human.coord_qpos]])
+    return Pose(qpos[:7], qind[exo_joint_map(human)], d.xpos[[human.body(b) for b in LOAD_BODIES]],
+                d.xmat[[human.body(n) for n in STRAPS]].reshape(-1, 3, 3))
 
 
 def shank_external(grf_force, exo=None):
@@ -194,22 +220,21 @@ def _actuator_arms(mx, ex, acts):
     return jnp.stack(cols, axis=1)[6:]
 
 
-def initial_state(design, static, x0, mx=None, sites=None):
-    """Exo on the human at rest relative to it: joint angles/rates from the human's; strap exo
-    points at the human strap points (zero force). mx, sites: the design's exo model and strap
+def fitted_sites(design, static, pose=None, mx=None, sites=None):
+    """Exo-side strap points in their exo bodies' frames: on the human strap points at the pose
+    where the straps are fitted (default static.fitting; zero strap force there). pose: any
+    frame with Pose's fields (an Inputs frame too). mx, sites: the design's exo model and strap
     sites when the caller has them already."""
+    pose = static.fitting if pose is None else pose
     mx = exo_arrays(static.mx, design, static.fit) if mx is None else mx
-    q = jnp.concatenate([x0.root_qpos, x0.exo_q])
-    v = jnp.concatenate([x0.root_qvel, x0.exo_qd])
-    ex = exo_kinematics(mx, q, v)
+    ex = exo_kinematics(mx, jnp.concatenate([jnp.asarray(pose.root_qpos), jnp.asarray(pose.exo_q)]), jnp.zeros(12))
     sites = strap_sites(design, static) if sites is None else sites
     local = []
     for k, name in enumerate(STRAPS):
-        kb = LOAD_BODIES.index(name)
-        p_h = x0.body_pos[kb] + x0.seg_R[k] @ sites[k]
+        p_h = pose.body_pos[LOAD_BODIES.index(name)] + pose.seg_R[k] @ sites[k]
         b = STRAP_EXO_BODY[name]
         local.append(ex.xmat[b].T @ (p_h - ex.xpos[b]))
-    return (x0.exo_q, x0.exo_qd), jnp.stack(local)
+    return jnp.stack(local)
 
 
 def strap_terms(design, x, ex, mx, sites, exo_sites):
@@ -311,8 +336,8 @@ def simulate(design, static, inputs, controller, dt):
     mx = exo_arrays(static.mx, design, static.fit)
     acts = actuator_points(design, static.fit)
     sites = strap_sites(design, static)
-    x0 = jax.tree_util.tree_map(lambda a: a[0], inputs)
-    state, exo_sites = initial_state(design, static, x0, mx, sites)
+    exo_sites = fitted_sites(design, static, None, mx, sites)
+    state = (inputs.exo_q[0], inputs.exo_qd[0])      # the exo joints at the human's to start
     lag = dt / (design["actuator_time_constant"] + dt)
 
     def step(carry, x):

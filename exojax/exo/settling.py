@@ -1,6 +1,8 @@
 """The exo's start-up transient: decay rates of the strap modes and what is left after a lead-in.
 
-The exo starts at rest on the human (strap forces zero) and settles onto its periodic motion
+The straps are fitted with the human standing (exojax.exo.hybrid.standing_pose: their rest
+points depend neither on the motion nor on the lead-in); the exo starts at the human's joint
+angles and rates a lead-in before the reported cycle and settles onto its periodic motion
 through the damped strap springs. Linearized about a frame, the exo joints obey
 M q'' + C q' + K q = 0 with K = sum_k J_k^T R_k diag(k) R_k^T J_k (C likewise with the damping):
 the slowest decay rate among its modes bounds how long the transient lasts. The matrices come
@@ -10,6 +12,7 @@ finite differences of the hybrid step's strap forces.
 """
 from __future__ import annotations
 
+import math
 import threading
 
 import jax
@@ -19,6 +22,9 @@ import numpy as np
 from exojax.exo.hybrid import STRAP_EXO_BODY, STRAPS, exo_arrays, strap_sites
 from exojax.human.track import LOAD_BODIES
 
+TRANSIENT_LEFT = 1e-3   # start-up transient left at the reported cycle: --lead-in auto's target, warned above
+LEAD_STEP = 0.05        # s; --lead-in auto rounds up to this (few distinct simulation lengths to compile)
+LEAD_IN_MAX = 1.0       # s of motion prepared before the cycle for --lead-in auto
 _BODY_FIELDS = ("body_pos", "body_quat", "body_ipos", "body_iquat", "body_mass", "body_inertia")
 
 
@@ -34,10 +40,11 @@ class StrapModes:
     """The linearized exo + straps of one design at frames of the inputs, on a MuJoCo C model.
 
     model: the exo MjModel (exojax.exo.model.exo_mjmodel()), overwritten with the design's
-    bodies; x0: the first frame (where the exo is assembled onto the human)."""
+    bodies (design_bodies(static)(design)); x0: the pose where the straps are fitted (a Pose or an
+    Inputs frame; static.fitting in the simulation)."""
 
     def __init__(self, model, bodies, design, x0):
-        arrays, sites = bodies(design)
+        arrays, sites = bodies
         for f, v in arrays.items():
             getattr(model, f)[:] = np.asarray(v)
         model.body_sameframe[:] = 0    # inertial frames moved: MuJoCo's shortcuts no longer hold
@@ -48,7 +55,7 @@ class StrapModes:
         self.k = {s: np.asarray(design["strap"][s]["k"], float) for s in ("femur", "tibia")}
         self.c = {s: np.asarray(design["strap"][s]["c"], float) for s in ("femur", "tibia")}
         self._pose(x0)
-        # exo-side strap points in their bodies' frames: on the human's at the first frame
+        # exo-side strap points in their bodies' frames: on the human's where fitted
         self.local = [self.d.xmat[STRAP_EXO_BODY[n]].reshape(3, 3).T
                       @ (self._human_point(x0, k) - self.d.xpos[STRAP_EXO_BODY[n]]) for k, n in enumerate(STRAPS)]
 
@@ -79,27 +86,54 @@ class StrapModes:
             C += (JR * self.c[seg]) @ JR.T
         return M[6:, 6:], K, C
 
+    def slowest_rate(self, xs):
+        """Smallest modal decay rate (1/s, -Re of the eigenvalues) over the frames xs."""
+        rates = []
+        for x in xs:
+            M, K, C = self.matrices(x)
+            A = np.block([[np.zeros((6, 6)), np.eye(6)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+            rates.append(-np.linalg.eigvals(A).real.max())
+        return float(min(rates))
 
-def decay_rate_fn(model, static, inputs, frames=None):
-    """design -> smallest modal decay rate (1/s, -Re of the eigenvalues of the linearized exo +
-    straps) over the given frames of the inputs (default: ten evenly spaced frames). model: the
-    exo MjModel (kept for this function; calls are serialized)."""
-    T = len(inputs.exo_q)
-    frames = np.linspace(0, T - 1, 10).astype(int) if frames is None else np.asarray(frames)
-    xs = [jax.tree_util.tree_map(lambda a, i=i: np.asarray(a[i]), inputs) for i in frames]
-    x0 = jax.tree_util.tree_map(lambda a: np.asarray(a[0]), inputs)
+
+def cycle_frames(subject, n=10):
+    """n evenly spaced frames of the reported cycle, as track indices (where the modes are taken)."""
+    return subject.n_lead + np.linspace(0, len(subject.cycle_time) - 1, n).astype(int)
+
+
+def _frame(inputs, i):
+    return jax.tree_util.tree_map(lambda a: np.asarray(a[i]), inputs)
+
+
+def decay_rate_fn(model, static, inputs, frames):
+    """design -> smallest modal decay rate (1/s) of the linearized exo + straps over the given
+    frames of the inputs (cycle_frames), the straps fitted where the simulation fits them
+    (static.fitting). model: the exo MjModel (kept for this function; calls are serialized)."""
+    xs = [_frame(inputs, i) for i in frames]
+    x0 = static.fitting
     bodies, lock = design_bodies(static), threading.Lock()
 
     def rate(design):
         with lock:
-            modes = StrapModes(model, bodies, design, x0)
-            rates = []
-            for x in xs:
-                M, K, C = modes.matrices(x)
-                A = np.block([[np.zeros((6, 6)), np.eye(6)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
-                rates.append(-np.linalg.eigvals(A).real.max())
-        return float(min(rates))
+            return StrapModes(model, bodies(design), design, x0).slowest_rate(xs)
     return rate
+
+
+def settle(subject, design, dt, left=TRANSIENT_LEFT, step=LEAD_STEP):
+    """--lead-in auto: the subject with the shortest lead-in, a multiple of ``step`` s and at most
+    what it has, after which the design's slowest strap mode leaves at most ``left`` of the exo's
+    start-up transient (exp(-rate x lead-in), the rate Study.transient reports)."""
+    from exojax._mjx import mjx
+    from exojax.exo.hybrid import make_inputs, make_static
+    from exojax.exo.model import exo_mjmodel
+    model = exo_mjmodel()
+    inputs = make_inputs(subject)
+    rate = decay_rate_fn(model, make_static(subject, mjx.put_model(model)), inputs, cycle_frames(subject))(design)
+    if not rate > 0:    # an undamped or unstable mode: all the lead-in there is (Study warns)
+        return subject
+    per_step = max(1, round(step / dt))
+    n = per_step * math.ceil(math.log(1 / left) / rate / (per_step * dt) - 1e-9)
+    return subject.with_lead_in(min(n, subject.n_lead))
 
 
 def periodicity_error(exo, human_q):

@@ -2,7 +2,8 @@
 
 Displacement and velocity are measured in the human segment frame (x fore-aft, y along the
 segment, z lateral as OpenSim's z). The returned force acts on the exo part; the human segment
-gets the opposite force. Rest displacement: the initial assembly (zero force at the start).
+gets the opposite force. Rest displacement: where the straps are fitted (zero force there;
+exojax.exo.hybrid.standing_pose).
 """
 from __future__ import annotations
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import warnings
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,6 +48,20 @@ class Subject:
     @property
     def body_weight(self):
         return self.human.mass * 9.81
+
+    def with_lead_in(self, n):
+        """The same subject with its track starting n (<= n_lead) frames before the reported cycle
+        (the frames as prepare(lead_in=n dt) gives them; the ground height stays the one estimated
+        over the longer track)."""
+        if not 0 <= n <= self.n_lead:
+            raise ValueError(f"lead-in of {n} frames outside 0..{self.n_lead}")
+        k = self.n_lead - n
+        track = type(self.track)(**{f.name: getattr(self.track, f.name)[k:] for f in dataclasses.fields(self.track)})
+        measured = self.measured
+        if measured is not None:
+            measured = type(measured)({s: v[k:] for s, v in measured.force.items()},
+                                      {s: v[k:] for s, v in measured.moment.items()})
+        return dataclasses.replace(self, track=track, contact=self.contact[k:], measured=measured, n_lead=n)
 
 
 def _strikes_from_contact(t, c_left):

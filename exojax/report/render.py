@@ -35,9 +35,7 @@ class CaseFrames(NamedTuple):
 
 def case_frames(study, case, design, result):
     """CaseFrames from a ``Study`` and its result for ``case``."""
-    import jax
-
-    from exojax.exo.hybrid import initial_state, strap_sites
+    from exojax.exo.hybrid import fitted_sites, strap_sites
     sub = study.subject
     t0, t1 = sub.motion.cycle
     time = np.asarray(sub.cycle_time)
@@ -46,8 +44,7 @@ def case_frames(study, case, design, result):
     exo_q = strap = exo_sites = None
     if exo is not None:
         exo_q, strap = np.asarray(exo.q), -np.asarray(exo.strap)
-        x0 = jax.tree_util.tree_map(lambda a: a[0], study.inputs)
-        exo_sites = np.asarray(initial_state(design, study.static, x0)[1])
+        exo_sites = np.asarray(fitted_sites(design, study.static))
     return CaseFrames(case, time, 100 * (time - t0) / (t1 - t0), np.asarray(sub.track.qpos[sub.cycle]),
                       exo_q, np.asarray(result["recruitment"].activation), np.asarray(result["grf"].force),
                       np.asarray(result["grf"].cop), strap, sites, exo_sites, sub.body_weight)

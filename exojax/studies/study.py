@@ -12,18 +12,19 @@ import numpy as np
 from exojax.exo.controllers import CONTROLLERS
 from exojax.exo.design import check_fit
 from exojax.exo.hybrid import make_inputs, make_static, shank_external, simulate
-from exojax.exo.settling import decay_rate_fn, periodicity_error
+from exojax.exo.settling import LEAD_IN_MAX, TRANSIENT_LEFT, cycle_frames, decay_rate_fn, periodicity_error, settle
 from exojax.human.grf import GRF
 from exojax.human.loads import human_loads
+from exojax.human import subject as human_subject
 from exojax.human.subject import cycle_part
 from exojax.muscles.joint_reaction import SIDE_INDEX, axial, knee_force
 from exojax.muscles.recruitment import muscle_recruitment
+from exojax.progress import progress
 from exojax.stored import stored_jit
 from exojax.studies.divergence import check_simulation
 
 
 MAC_STABLE_DT = 0.001   # s; measured on the default cycle (experiments/mac_time_step.py)
-TRANSIENT_WARN = 1e-3   # start-up transient left at the reported cycle's start above which run() warns
 
 
 class Study:
@@ -44,7 +45,7 @@ class Study:
         self.inputs = make_inputs(subject)
         self._sim = {}
         self._any = None   # the cases' simulator (_simulate_case)
-        self._decay_rate = decay_rate_fn(exo_model, self.static, self.inputs)
+        self._decay_rate = decay_rate_fn(exo_model, self.static, self.inputs, cycle_frames(subject))
         self._rates = {}   # design -> slowest strap-mode decay rate
 
     def simulator(self, controller):
@@ -133,7 +134,7 @@ class Study:
         result = {"grf": grf, "tau": tau, "recruitment": so, "exo": exo}
         if exo is not None:
             result["transient"] = tr = self.transient(design, exo)
-            if tr["transient_left"] > TRANSIENT_WARN:
+            if tr["transient_left"] > TRANSIENT_LEFT:
                 notes.append(f"case {case}: {tr['lead_in_s']:.2f} s of motion before the reported cycle leaves "
                               f"{tr['transient_left']:.1%} of the exo's start-up transient in it (slowest strap "
                               f"mode {tr['slowest_strap_mode_per_s']:.1f} 1/s); give --lead-in, or a motion that "
@@ -161,6 +162,22 @@ class Study:
         rate, lead = self._rates[key], self.subject.n_lead * self.dt
         return {"lead_in_s": lead, "slowest_strap_mode_per_s": rate, "transient_left": math.exp(-rate * lead),
                 "periodicity": periodicity_error(exo, np.asarray(self.inputs.exo_q)[self.subject.cycle])}
+
+
+def prepare_subject(motion=None, grf=None, mass=None, model=None, cutoff=12.0, dt=0.001, lead_in="auto",
+                    design=None):
+    """prepare() with the commands' --lead-in: seconds, or 'auto': the shortest lead-in (a multiple
+    of 50 ms, at most 1 s) after which the design's slowest strap mode leaves at most 0.1 % of the
+    exo's start-up transient (exojax.exo.settling.settle). design None: no exo case, no lead-in."""
+    prepare = human_subject.prepare
+    if design is None:
+        return prepare(motion, grf, mass, model, cutoff, dt)
+    if lead_in != "auto":
+        return prepare(motion, grf, mass, model, cutoff, dt, lead_in=lead_in)
+    sub = settle(prepare(motion, grf, mass, model, cutoff, dt, lead_in=LEAD_IN_MAX), design, dt)
+    progress(f"lead-in {sub.n_lead * dt:.2f} s (auto: the design's start-up transient settled to "
+             f"{TRANSIENT_LEFT:.1%})")
+    return sub
 
 
 def knee_jrf(subject, result, side):

@@ -40,7 +40,7 @@ class Setup:
     model: str | None = None
     cutoff: float = 12.0
     dt: float = 0.001
-    lead_in: float = 1.0
+    lead_in: object = "auto"   # s, or 'auto' (the base design's settling time)
     force_velocity: bool = True
     base_design: dict = field(default_factory=dict)   # design overrides (JSON), as in --design
     objective: str | None = None   # exojax optimize's objective (peak|effort) as a column, or none
@@ -74,12 +74,11 @@ class Engine:
 
     def __init__(self, setup):
         from exojax.exo.design import apply_overrides, default_design
-        from exojax.human.subject import prepare
-        from exojax.studies.study import Study
+        from exojax.studies.study import Study, prepare_subject
         self.setup = setup
         self.base = apply_overrides(default_design(), setup.base_design, "--design")
-        sub = prepare(_path(setup.motion), _path(setup.grf), setup.mass, _path(setup.model), setup.cutoff,
-                      setup.dt, lead_in=setup.lead_in)
+        sub = prepare_subject(_path(setup.motion), _path(setup.grf), setup.mass, _path(setup.model), setup.cutoff,
+                              setup.dt, setup.lead_in, self.base)    # auto: the base design's lead-in
         self.study = Study(sub, setup.dt, setup.force_velocity, recruitment=setup.recruitment,
                            reserve_weight=setup.reserve_weight, knee_weight=setup.knee_weight,
                            reserve_limit=setup.reserve_limit, knee_limit=setup.knee_limit)
