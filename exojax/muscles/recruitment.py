@@ -245,8 +245,8 @@ def _check_limits(residual, limit, J, time, warn):
             r = np.where(b, res[:, cols], 0.0)
             t, j = np.unravel_index(np.argmax(r), r.shape)
             warn(f"{name} {limit[cols][j]:g}: exceeded on {int(b.any(1).sum())} of {len(b)} frames, "
-                          f"up to {r[t, j]:.4g} at t = {time[t]:.3f} s: no recruitment meets it there "
-                          "(the least total excess; exojax.muscles.bounds gives the floor)")
+                 f"up to {r[t, j]:.4g} at t = {time[t]:.3f} s: no recruitment meets it there "
+                 "(the least total excess; exojax.muscles.bounds gives the floor)")
 
 
 def knee_rows(subject, cyc, shank_external, scale):

@@ -100,12 +100,9 @@ class Study:
             if done is not None:
                 done(c)
             return out
-        if len(cases) == 1:
-            runs = {cases[0]: one(cases[0])}
-        else:
-            with ThreadPoolExecutor(len(cases)) as pool:
-                futures = {c: pool.submit(one, c) for c in cases}
-            runs = {c: futures[c].result() for c in cases}
+        with ThreadPoolExecutor(len(cases)) as pool:
+            futures = {c: pool.submit(one, c) for c in cases}
+        runs = {c: futures[c].result() for c in cases}
         for c in cases:
             for note in runs[c][1]:
                 warnings.warn(note)
