@@ -87,7 +87,8 @@ def test_auto_lead_in_settles_without_moving_the_results(setup):
     peak = float(np.abs(strap_full).max())
     assert tr["periodicity"]["exo_deviation_rad"] < np.deg2rad(0.1)
     assert tr["periodicity"]["strap_force_n"] < 0.01 * peak
-    assert np.abs(strap - strap_full).max() < 1e-3 * peak     # what 0.1 % of a transient of peak size leaves
+    # 0.1 % of a transient of peak size would leave 1e-3; measured 2e-5 (README)
+    assert np.abs(strap - strap_full).max() < 1e-4 * peak
 
 
 def test_short_lead_in_warns():
