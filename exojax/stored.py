@@ -45,11 +45,15 @@ def fingerprint(*trees):
     h = hashlib.sha256()
     for tree in trees:
         leaves, treedef = jax.tree_util.tree_flatten(tree)
-        h.update(re.sub(r" at 0x[0-9a-f]+", "", str(treedef)).encode())
+        h.update(_text(treedef).encode())
         for x in leaves:
             a = np.asarray(x)
             h.update(f"{a.dtype}{a.shape}".encode() + a.tobytes())
     return h.hexdigest()
+
+
+def _text(treedef):
+    return re.sub(r" at 0x[0-9a-f]+", "", str(treedef))
 
 
 def serializable(cls):
@@ -136,20 +140,25 @@ class stored_jit:
         return t
 
     def __call__(self, *args, **kwargs):
-        leaves = jax.tree_util.tree_leaves((args, kwargs))
+        leaves, treedef = jax.tree_util.tree_flatten((args, kwargs))
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
             return self._jit(*args, **kwargs)
-        # every array committed to the device: a committed and an uncommitted argument would
-        # otherwise compile (and cache) the same program twice
-        dev = jax.devices()[0]
-        args, kwargs = jax.tree_util.tree_map(
-            lambda x: jax.device_put(x, dev) if isinstance(x, (jax.Array, np.ndarray)) else x, (args, kwargs))
+        # every array committed to the device (in one transfer): a committed and an uncommitted
+        # argument would otherwise compile (and cache) the same program twice
+        put = [i for i, x in enumerate(leaves) if isinstance(x, np.ndarray)
+               or (isinstance(x, jax.Array) and not x.committed)]
+        if put:
+            moved = jax.device_put([leaves[i] for i in put], jax.devices()[0])
+            leaves = list(leaves)
+            for i, x in zip(put, moved):
+                leaves[i] = x
+            args, kwargs = jax.tree_util.tree_unflatten(treedef, leaves)
         fixed = {}
         if self._static:    # static arguments, given by name or position, are fixed at trace time
             bound = self._signature.bind(*args, **kwargs).arguments
             fixed = {k: bound.pop(k) for k in self._static if k in bound}
             args, kwargs = (), dict(bound)
-        sig = (str(jax.tree_util.tree_structure((args, kwargs))), repr(sorted(fixed.items())),
+        sig = (jax.tree_util.tree_structure((args, kwargs)), repr(sorted(fixed.items())),
                tuple((np.shape(x), str(getattr(x, "dtype", type(x).__name__))) for x in leaves))
         with self._lock:    # one thread traces and compiles; the others wait for it
             if sig not in self._calls:
@@ -163,7 +172,8 @@ class stored_jit:
         directory = _directory()
         if directory is None:
             return lambda *a, **k: self._jit(*a, **k, **fixed)
-        ident = f"{_source_hash()} {self._name} {fingerprint(self._closure)} {sig}"
+        treedef, *rest = sig     # the structure's text without object addresses
+        ident = f"{_source_hash()} {self._name} {fingerprint(self._closure)} {_text(treedef)} {rest}"
         key = hashlib.sha256(ident.encode()).hexdigest()[:32]
         path = directory / f"{self._name}-{key}.bin"
         exp = None

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
+from exojax.muscles import static_optimization as so
 from exojax.muscles.static_optimization import FMAX_FLOOR, Recruitment, recruit, smooth_max
 
 from exojax.synthetic import make_problem
@@ -69,6 +70,38 @@ def test_kkt_and_bounds(prob):
     assert np.max(np.abs(h[free]) / scale[free]) < 1e-13
     assert np.all(h[a == 0] >= -1e-13 * scale[a == 0])   # gradient pushes below 0
     assert np.all(h[a == 1] <= 1e-13 * scale[a == 1])    # gradient pushes above 1
+
+
+def _frames(tau, R, fmax, fp):
+    B = R * np.maximum(fmax, FMAX_FLOOR)[:, None, :]
+    return jnp.asarray(B), jnp.asarray(tau - np.einsum("tjm,tm->tj", R, fp))
+
+
+def test_first_pass_certificate_and_fallback(prob, monkeypatch):
+    """The first pass's optimality test accepts the optimum and rejects points 1e-6 off it; with
+    a first pass too short to pass anywhere, the full solve runs and gives the same optimum,
+    also under an outer vmap (designs)."""
+    tau, R, fmax, fp, r = prob
+    B, d = _frames(tau, R, fmax, fp)
+    a = jnp.asarray(r.activation)
+    ok = jax.vmap(so._kkt_ok, (0, 0, 0, None))(a, B, d, W)
+    assert bool(jnp.all(ok))
+    t, m = np.argwhere((np.asarray(a) > 1e-3) & (np.asarray(a) < 1 - 1e-3))[0]
+    t0, m0 = np.argwhere(np.asarray(a) == 0.0)[0]
+    for (ti, mi), da in (((t, m), 1e-6), ((t, m), -1e-6), ((t0, m0), 1e-6)):
+        assert not bool(so._kkt_ok(a[ti].at[mi].add(da), B[ti], d[ti], W))
+    first = jax.vmap(so._first_pass, (0, 0, None))(B, d, W)
+    assert bool(jnp.all(first[2]))    # realistic frames: the first pass is enough
+    np.testing.assert_allclose(first[1], a, atol=1e-12)
+
+    monkeypatch.setattr(so, "FAST", (4, 1))    # fails on every frame: the full solve runs
+    assert not bool(jnp.any(jax.vmap(so._first_pass, (0, 0, None))(B, d, W)[2]))
+    full = jax.jit(lambda B, d: so._solve(B, d, W, 30))(B, d)
+    np.testing.assert_allclose(full, a, atol=1e-12)
+    # designs under vmap: each gets its own optimum (d = 0: a = 0)
+    both = jax.jit(jax.vmap(lambda B, d: so._solve(B, d, W, 30)))(jnp.stack([B, B]), jnp.stack([d, 0 * d]))
+    np.testing.assert_allclose(both[0], a, atol=1e-12)
+    np.testing.assert_allclose(both[1], 0.0, atol=1e-12)
 
 
 def test_single_frame_and_broadcast(prob):

@@ -16,6 +16,7 @@ Two methods (``method``):
 """
 from __future__ import annotations
 
+import threading
 import warnings
 from typing import NamedTuple
 
@@ -162,9 +163,33 @@ def check_options(method, reserve_weight=100.0, knee_weight=0.0, reserve_limit=N
             raise InputError(name, "limits are constraints of the dynamic recruitment: give --recruitment dynamic")
 
 
+_ARRAYS = {}      # (the track's and model's ids, frames, options) -> (track, model, arrays), newest last
+_ARRAYS_LOCK = threading.Lock()
+KEEP_ARRAYS = 4
+
+
 def _arrays(subject, cyc, method, tendon, mesh, force_velocity):
-    """The recruitment's per-frame inputs from the HumanTrack (validated method and tendon)."""
+    """The recruitment's per-frame inputs from the HumanTrack (validated method and tendon), kept
+    for the track's next recruitment with the same frames (the cases of a study: ~8 ms each)."""
     check_method(method)
+    if not isinstance(cyc, slice):
+        return _track_arrays(subject, cyc, method, tendon, mesh, force_velocity)
+    key = (id(subject.track), id(subject.human), tuple(np.asarray(subject.so_coords).tolist()), cyc.start,
+           cyc.stop, cyc.step, method, tendon, mesh, force_velocity)
+    with _ARRAYS_LOCK:   # the cases' threads
+        hit = _ARRAYS.pop(key, None)    # holds the track and model: their ids stay theirs
+        if hit is None:   # concrete, committed arrays even when called under a trace (jit, grad)
+            with jax.ensure_compile_time_eval():
+                x = _track_arrays(subject, cyc, method, tendon, mesh, force_velocity)
+                x = {k: jax.device_put(v, jax.devices()[0]) if isinstance(v, jax.Array) else v for k, v in x.items()}
+            hit = (subject.track, subject.human, x)
+        _ARRAYS[key] = hit
+        while len(_ARRAYS) > KEEP_ARRAYS:
+            _ARRAYS.pop(next(iter(_ARRAYS)))
+    return dict(hit[2])
+
+
+def _track_arrays(subject, cyc, method, tendon, mesh, force_velocity):
     tr, idx = subject.track, subject.so_coords
     R, fp = jnp.asarray(tr.moment_arm[cyc][:, idx]), jnp.asarray(tr.fpassive[cyc])
     if method == "static":

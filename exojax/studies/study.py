@@ -42,7 +42,7 @@ class Study:
         self.reserve_limit, self.knee_limit = reserve_limit, knee_limit   # limits (dynamic)
         exo_model = exo_mjmodel()
         self.static = make_static(subject, mjx.put_model(exo_model))
-        self.inputs = make_inputs(subject)
+        self.inputs = jax.device_put(make_inputs(subject), jax.devices()[0])   # committed: no copy per call
         self._sim = {}
         self._any = None   # the cases' simulator (_simulate_case)
         self._decay_rate = decay_rate_fn(exo_model, self.static, self.inputs, cycle_frames(subject))
