@@ -194,3 +194,30 @@ def test_concurrent_cases_equal_one_after_another(default_cases):
         if c != "noexo":
             np.testing.assert_array_equal(together[c]["exo"].q, alone["exo"].q)
             assert together[c]["transient"] == alone["transient"]
+
+
+@pytest.mark.parametrize("motion", ["default", pytest.param("subject19", marks=needs_shared)])
+def test_static_optimization_first_pass_certifies_every_frame(motion, request):
+    """README (static optimization): every frame of the four cases passes the first pass's
+    optimality test, so none needs the full 30-iteration solve."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from exojax.exo.design import default_design
+    from exojax.muscles import static_optimization as so
+    from exojax.muscles.recruitment import _arrays
+    sub, _, study = request.getfixturevalue(f"{motion}_cases")
+    x = _arrays(sub, sub.cycle, "static", "compliant", None, True)
+    first = jax.jit(jax.vmap(lambda B, d: so._first_pass(B, d, 100.0)[2]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        runs = study.run_cases(("noexo", "passive", "mic", "mac"), default_design())
+    for case, r in runs.items():
+        tau = np.asarray(r["tau"])[:, sub.so_coords]
+        for m, c in zip(x["groups"].muscles, x["groups"].coords):
+            R = np.asarray(x["R"])[:, c][:, :, m]
+            B = R * np.maximum(np.asarray(x["fmax"])[:, m], so.FMAX_FLOOR)[:, None, :]
+            d = tau[:, c] - np.einsum("tjm,tm->tj", R, np.asarray(x["fp"])[:, m])
+            ok = np.asarray(first(jnp.asarray(B), jnp.asarray(d)))
+            assert ok.all(), (case, np.flatnonzero(~ok)[:10])
