@@ -79,3 +79,22 @@ def test_compliant_fibre_kinematics(myoleg):
     # tendon shortening as the force falls makes the fibre slower than the muscle-tendon unit
     l0, _ = fibre_state(p, jnp.asarray(l_mt), jnp.asarray(v_mt), jnp.zeros_like(jnp.asarray(F)), dt)
     np.testing.assert_allclose(np.asarray(l0), l_mt - p.LT * float(tendon_length(0.0)), rtol=1e-14)
+
+
+def test_fibre_velocity_continuous_where_the_force_leaves_zero(myoleg):
+    """A muscle that is off (tendon force 0) on one frame while its neighbours pull: the fibre
+    velocity follows the tendon length's own central difference, so a force of eps instead of 0
+    on that frame changes it by O(eps) (the slope of l_T at zero force times eps / 2 dt), not by
+    a jump."""
+    _, p = myoleg
+    dt = 1e-3
+    l_mt, v_mt = np.tile(p.LT + p.L0, (3, 1)), np.zeros((3, len(p.F0)))
+    F = np.stack([np.zeros_like(p.F0), np.zeros_like(p.F0), 0.2 * p.F0])
+    v = [np.asarray(fibre_state(p, jnp.asarray(l_mt), jnp.asarray(v_mt), jnp.asarray(F + e), dt)[1])
+         for e in (np.zeros(3)[:, None], np.array([0.0, 1e-6, 0.0])[:, None] * p.F0)]
+    lt = p.LT * np.array([float(tendon_length(f)) for f in (0.0, 0.2)])[:, None]
+    # frame 1: -(l_T(0.2) - l_T(0)) / (2 dt), the same with eps on frame 1 (it only enters frames 0 and 2)
+    np.testing.assert_allclose(v[0][1], -(lt[1] - lt[0]) / (2 * dt), rtol=1e-12)
+    np.testing.assert_allclose(v[1][1], v[0][1], rtol=1e-12)
+    slope = p.LT / (KT * C3)          # d l_T / dF at zero force, per unit F / F0
+    np.testing.assert_allclose(v[1][0] - v[0][0], -slope * 1e-6 / dt, rtol=1e-4)

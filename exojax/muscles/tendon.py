@@ -72,13 +72,14 @@ def tendon_length(f):
 
 def fibre_state(p, l_mt, v_mt, tendon_force=None, dt=None, compliant=None):
     """(l_M, v_M) (T, M): rigid tendon when tendon_force is None, else the compliant tendon at
-    that force history (dl_T/dt by central differences over frames, step dt) for the muscles
+    that force history (dl_T/dt by central differences of l_T over frames, step dt) for the muscles
     where ``compliant`` (M,) is true (all when None)."""
     if tendon_force is None:
         return l_mt - p.LT, v_mt
-    f = tendon_force / p.F0
-    lt = p.LT * tendon_length(f)
-    dlt = p.LT * jnp.gradient(f, dt, axis=0) / (KT * (jnp.maximum(f, 0.0) + C3)) * (f > 0)
+    lt = p.LT * tendon_length(tendon_force / p.F0)
+    # differences of l_T itself, not of the force times dl_T/dF: continuous where the force
+    # leaves zero (the curve is floored there), so the fibre velocity is continuous in the inputs
+    dlt = jnp.gradient(lt, dt, axis=0)
     if compliant is not None:
         lt, dlt = jnp.where(compliant, lt, p.LT), jnp.where(compliant, dlt, 0.0)
     return l_mt - lt, v_mt - dlt
