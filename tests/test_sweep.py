@@ -43,6 +43,8 @@ def run_error(capsys, argv):
     (["--grid", "strap.femur.k.0=1e4:1e6:4"], "outside the parameter's physical bounds 20000:1e+06"),
     (["--grid", "strap.femur.k.0=1e5:2e5:2", "--knee-weight", "-1"], "knee weight must be >= 0"),
     (["--grid", "strap.femur.k.0=1e5:2e5:2", "--reserve-weight", "0"], "reserve weight must be positive"),
+    (["--grid", "strap_sites"], "a design-space family goes with --samples and --ranges"),
+    (["--samples", "4", "--ranges", "strap_sites,strap_site.femur.1=-0.8:-0.5"], "'strap_site.femur.1' given twice"),
 ])
 def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, args, problem):
     out = tmp_path / "sweep"
@@ -98,6 +100,29 @@ def test_rows_match_exojax_run_one_by_one(local, tmp_path):
         assert len(ref) > 30
         for key, v in ref.items():
             np.testing.assert_allclose(float(t[key][i]), v, rtol=1e-6, atol=1e-9, err_msg=key)
+
+
+def test_diverged_designs_are_flagged_as_exojax_run_refuses_them(local, tmp_path, capsys):
+    """A design whose simulation blows up (tibia cuff damping 1500 N s/m at the 2 ms step of
+    these tests: explicit damping past its stability limit) is a row with diverged = true and
+    comfort_ok = false, and a warning counts it; `exojax run` of the same design stops with its
+    divergence error. The stable design's row is finite and not flagged."""
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--grid", "strap.tibia.c.0=400:1500:2", "--chunk", "2", "--no-plots", *HUMAN]
+    assert main(argv + ["--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "exojax: warning: 1 of the 2 designs computed diverged" in err, err
+    t = read(out / "sweep.parquet")
+    by_c = dict(zip(t["strap.tibia.c.0"].astype(float), range(2)))
+    ok, bad = by_c[400.0], by_c[1500.0]
+    assert list(t["diverged"][[ok, bad]]) == [False, True]
+    assert not t["comfort_ok"][bad] and np.isnan(float(t["comfort_excess.strap.tibia_l"][bad]))
+    assert np.isfinite(float(t["peak_activation.recfem"][ok]))
+    design = tmp_path / "c1500.json"
+    design.write_text(json.dumps({"strap": {"tibia": {"c": [1500.0, 40.0, 40.0]}}}))
+    rc, lines = run_error(capsys, ["run", "--case", "mac", "--design", str(design), "--out", str(tmp_path / "run"), *HUMAN])
+    errors = [line for line in lines if line.startswith("exojax: error:")]
+    assert rc == 2 and len(errors) == 1 and "simulation diverged" in errors[0], lines
 
 
 def test_sigkill_mid_sweep_then_rerun_skips_finished_chunks(local, tmp_path):
@@ -188,3 +213,24 @@ def test_sweep_figures(local, tmp_path):
 def test_bench_bad_batches_one_line(capsys):
     rc, err = run_error(capsys, ["bench", "--batches", "16,0"])
     assert rc == 2 and err == ["exojax: error: --batches: batch sizes must be positive, got '16,0'"]
+
+
+def test_ranges_of_design_space_families():
+    """--ranges with families samples every parameter of each within the bounds and scale that
+    models/design_space.json gives it (read here independently); 'all' is every family."""
+    from exojax.studies.sweep_spec import DESIGN_SPACE, make_spec
+    fams = json.loads(DESIGN_SPACE.read_text())["families"]
+    expect = {}
+    for fam in fams.values():
+        for name, b in fam["params"].items():
+            lo, hi = np.atleast_1d(b["lower"]), np.atleast_1d(b["upper"])
+            comps = b.get("components", range(len(lo)) if np.ndim(b["lower"]) else [None])
+            for i, c in enumerate(comps):
+                expect[name if c is None else f"{name}.{c}"] = (lo[i], hi[i], fam["scale"] == "log")
+    spec = make_spec(ranges="all", samples=40, seed=2)
+    assert {p.name: (p.lo, p.hi, p.log) for p in spec.params} == expect and len(expect) == 25
+    v = spec.values()
+    lo, hi = np.array([expect[p.name][:2] for p in spec.params]).T
+    assert v.shape == (40, 25) and np.all(v >= lo) and np.all(v <= hi)
+    two = make_spec(ranges="strap_sites, geometry.femur_length=-0.01:0.01", samples=5)
+    assert [p.name for p in two.params] == ["strap_site.femur.1", "strap_site.tibia.1", "geometry.femur_length"]

@@ -3,6 +3,7 @@ table (Parquet + CSV) with plots; resumable; optionally on a Ray cluster."""
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 from exojax.cli import (
@@ -23,7 +24,8 @@ def add_arguments(p):
     p.add_argument("--grid", help="full grid: 'name=lo:hi:n[:log],...' with the design's dotted names, "
                                   "e.g. 'strap.femur.k.0=2e4:1e6:16:log,geometry.femur_length=-0.03:0.03:8'")
     p.add_argument("--samples", type=int, help="number of sampled designs (with --ranges)")
-    p.add_argument("--ranges", help="sampled ranges: 'name=lo:hi[:log],...'")
+    p.add_argument("--ranges", help="sampled ranges: 'name=lo:hi[:log],...'; a family of the design space "
+                                    "(e.g. strap_sites) or 'all' samples each of its parameters within its bounds")
     p.add_argument("--sampling", default="lhs", help=f"how --samples are drawn ({', '.join(SAMPLINGS)})")
     p.add_argument("--seed", type=int, default=0, help="seed of the sampling")
     p.add_argument("--out", type=Path, default=Path("results/sweep"), help="output directory")
@@ -80,6 +82,9 @@ def main(args):
     rate = stats["designs_computed"] / stats["compute_s"] if stats["computed"] else float("nan")
     progress(f"sweep: {stats['computed']} chunks computed, {stats['skipped']} already done "
              f"(chunk {stats['chunk']} designs, {rate:.2f} designs/s warm); table {args.out / 'sweep.parquet'}")
+    if stats["diverged"]:
+        warnings.warn(f"{stats['diverged']} of the {stats['designs_computed']} designs computed diverged "
+                      "(column diverged; their metrics are NaN or meaningless, comfort_ok false)")
 
 
 def _abs(p):

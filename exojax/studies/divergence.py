@@ -27,19 +27,26 @@ def _first_bad(name, a, limit=None):
     return k, name, a[k].reshape(-1)[np.argmax(bad[k].reshape(-1))]
 
 
-def check_simulation(case, time, fields, source=None, lag=None):
-    """Raise if any (T, ...) array in ``fields`` (name -> array) is non-finite, or the exo lag
-    (T, 6) exceeds MAX_EXO_LAG. ``source``: the input held responsible (an InputError naming
-    it), or None (the paper's inputs: a SimulationError, reported as an internal error)."""
-    if any(isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves((fields, lag))):
-        return      # inside jit / vmap / grad: nothing concrete to check
+def first_divergence(fields, lag=None):
+    """(step, name, value) of the first non-finite value of any (T, ...) array in ``fields``
+    (name -> array) or exo lag (T, 6) beyond MAX_EXO_LAG; None if there is none."""
     hits = [h for h in (_first_bad(n, a) for n, a in fields.items()) if h is not None]
     if lag is not None:
         h = _first_bad("exo joint lag behind the human (rad)", lag, MAX_EXO_LAG)
         hits += [h] if h is not None else []
-    if not hits:
+    return min(hits, key=lambda h: h[0]) if hits else None
+
+
+def check_simulation(case, time, fields, source=None, lag=None):
+    """Raise if ``first_divergence(fields, lag)`` finds one. ``source``: the input held
+    responsible (an InputError naming it), or None (the paper's inputs: a SimulationError,
+    reported as an internal error)."""
+    if any(isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves((fields, lag))):
+        return      # inside jit / vmap / grad: nothing concrete to check
+    hit = first_divergence(fields, lag)
+    if hit is None:
         return
-    k, name, value = min(hits, key=lambda h: h[0])
+    k, name, value = hit
     problem = (f"case {case}: simulation diverged at step {k} (t = {time[k]:.4f} s): "
                f"{name} is {value:.4g}")
     if source is None:

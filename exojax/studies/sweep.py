@@ -21,6 +21,7 @@ from exojax.exo.design import stack_designs
 from exojax.human.grf import GRF
 from exojax.human.subject import cycle_part
 from exojax.studies import constraints
+from exojax.studies.divergence import first_divergence
 from exojax.studies.objectives import design_objective
 from exojax.studies.study import knee_jrf
 from exojax.studies.sweep_spec import resolve, spec_digest
@@ -137,6 +138,12 @@ class Engine:
             r["transient"] = self.study.transient(jax.tree_util.tree_map(lambda a, i=i: a[i], designs), r["exo"])
             row = flatten(summarize(self.subject, r))
             row.update(limit_columns(r["strap_peak"], r["strap_excess"], r["actuator_excess"]))
+            # what `exojax run` refuses as diverged: metrics NaN or meaningless, never comfortable
+            lag = np.asarray(r["exo"].q) - np.asarray(self.study.inputs.exo_q)[self.subject.cycle]
+            row["diverged"] = first_divergence({**r["exo"]._asdict(), "muscle activation":
+                                                r["recruitment"].activation}, lag) is not None
+            if row["diverged"]:
+                row.update({k: float("nan") for k in row if k.startswith("comfort_excess.")}, comfort_ok=False)
             row.update({f"objective.{k}": float(v) for k, v in r.get("objective", {}).items()})
             rows.append(row)
         return rows
@@ -280,7 +287,7 @@ def run_sweep(out, spec, setup, controllers, summarize, chunk=None, ray_address=
     jobs = [(c, k) for c in controllers for k in range(-(-len(values) // chunk))]
     todo = [j for j in jobs if not chunk_path(out, *j).exists()]
     stats = {"chunks": len(jobs), "computed": 0, "skipped": len(jobs) - len(todo), "chunk": chunk,
-             "designs": len(values) * len(controllers), "designs_computed": 0}
+             "designs": len(values) * len(controllers), "designs_computed": 0, "diverged": 0}
 
     def finish(job, rows):
         c, k = job
@@ -290,6 +297,7 @@ def run_sweep(out, spec, setup, controllers, summarize, chunk=None, ray_address=
         write_rows(chunk_path(out, c, k), rows)
         stats["computed"] += 1
         stats["designs_computed"] += len(rows)
+        stats["diverged"] += sum(r["diverged"] for r in rows)
 
     if ray is None and todo:
         local.batched(controllers[0], chunk)          # compile outside the timed part

@@ -2,7 +2,8 @@
 
 A grid gives each parameter ``lo:hi:n`` (``:log`` for log spacing) and takes every combination;
 samples give each parameter ``lo:hi`` (``:log``) and draw ``N`` seeded random or Latin-hypercube
-points. Names are the design's own (``strap.femur.k.0`` is the fore-aft element of the femur
+points; a family of the optimizer's design space (``strap_sites``, or ``all``) stands for each of
+its parameters over its physical bounds. Names are the design's own (``strap.femur.k.0`` is the fore-aft element of the femur
 strap stiffness, ``geometry.femur_length`` a scalar), as in ``--design`` files.
 """
 from __future__ import annotations
@@ -126,24 +127,33 @@ def _get(tree, path):
     return tree
 
 
-def design_space_bounds(path=DESIGN_SPACE):
-    """name -> (lo, hi) physical bounds of each scalar (vector elements as ``name.i``) from the
-    optimizer's design space (models/design_space.json), {} when there is none."""
+def design_space_families(path=DESIGN_SPACE):
+    """family -> tuple of sampled Params over its scalars' physical bounds (vector elements as
+    ``name.i``, log ranges for log-scale families) from the optimizer's design space
+    (models/design_space.json), {} when there is none."""
     try:
         families = json.loads(Path(path).read_text())["families"]
     except (OSError, ValueError, KeyError, TypeError):
         return {}
     out = {}
-    for fam in families.values():
+    for family, fam in families.items():
+        params, log = [], fam.get("scale") == "log"
         for name, b in fam.get("params", {}).items():
             lo, hi = np.atleast_1d(b["lower"]).astype(float), np.atleast_1d(b["upper"]).astype(float)
             if "components" in b:
-                out.update({f"{name}.{c}": (lo[i], hi[i]) for i, c in enumerate(b["components"])})
+                names = [f"{name}.{c}" for c in b["components"]]
             elif np.ndim(b["lower"]) == 0:
-                out[name] = (float(lo[0]), float(hi[0]))
+                names = [name]
             else:
-                out.update({f"{name}.{i}": (lo[i], hi[i]) for i in range(len(lo))})
+                names = [f"{name}.{i}" for i in range(len(lo))]
+            params += [Param(n, float(lo[i]), float(hi[i]), 0, log) for i, n in enumerate(names)]
+        out[family] = tuple(params)
     return out
+
+
+def design_space_bounds(path=DESIGN_SPACE):
+    """name -> (lo, hi) physical bounds of each scalar of the design space, {} when there is none."""
+    return {p.name: (p.lo, p.hi) for fam in design_space_families(path).values() for p in fam}
 
 
 def _number(text, where, what):
@@ -157,16 +167,29 @@ def _number(text, where, what):
 
 
 def parse_params(text, where, grid):
-    """'name=lo:hi:n[:log],...' (grid) or 'name=lo:hi[:log],...' (ranges) -> tuple of Param."""
+    """'name=lo:hi:n[:log],...' (grid) or 'name=lo:hi[:log],...' (ranges) -> tuple of Param.
+    Ranges also take families of the design space (``strap_sites``; ``all``: every family),
+    each parameter over its physical bounds."""
     if not text or not text.strip():
         raise InputError(where, "no parameters given")
     params = []
+    families = design_space_families()
     for item in text.split(","):
         item = item.strip()
         name, eq, rng = item.partition("=")
         name = name.strip()
+        if not eq and (name in families or name == "all"):
+            if grid:
+                raise InputError(where, f"'{name}': a design-space family goes with --samples and "
+                                        "--ranges (a grid needs a count per parameter)")
+            for p in (q for f in families.values() for q in f) if name == "all" else families[name]:
+                if any(q.name == p.name for q in params):
+                    raise InputError(where, f"parameter '{p.name}' given twice")
+                params.append(p)
+            continue
         if not eq or not name:
-            raise InputError(where, f"'{item}' is not name={'lo:hi:n' if grid else 'lo:hi'}[:log]")
+            fam = "" if grid else ", a design-space family or all"
+            raise InputError(where, f"'{item}' is not name={'lo:hi:n' if grid else 'lo:hi'}[:log]{fam}")
         resolve(name, where=where)
         fields = rng.split(":")
         log = fields[-1].strip() == "log"
