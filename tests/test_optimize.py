@@ -223,8 +223,9 @@ def test_written_design_is_what_exojax_run_measures(default_run, default_mac):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "measured: MAC's femur strap force peaks with the knee assist in mid-stance (961 N on the paper's "
-    "design); this test's 8 steps bring it to 896 N (mean true peak of the six muscles +0.3 %), 25 "
-    "steps to 760 N (+2.1 %, 0.480 -> 0.490): the comfort limits and the 10 % activation target conflict "
+    "design); this test's 8 steps bring it to 896 N (mean true peak of the six muscles +0.4 %), 25 "
+    "steps to 760 N (+2.0 %, 0.480 -> 0.489), and no design of a 1024-design Latin hypercube over the "
+    "design space is within the limits: the comfort limits and the 10 % activation target conflict "
     "within this design space (see README, Design optimization)"))
 def test_acceptance_targets_on_the_default_cycle(default_mac):
     _accept(*default_mac)
@@ -272,7 +273,7 @@ def subject19_mac(tmp_path_factory):
 @pytest.mark.shared
 @needs_shared
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured with 25 steps (experiments/optimize_design.py, README): mean true peak 0.542 -> 0.525 "
-    "(-3.1 %), femur strap 842 -> 700 N, still above the 600 N comfort limit; lowering it costs assist"))
+    "measured with 25 steps (experiments/optimize_design.py, README): mean true peak 0.542 -> 0.528 "
+    "(-2.7 %), femur strap 842 -> 683 N, still above the 600 N comfort limit; lowering it costs assist"))
 def test_subject19_written_design_lowers_mac_peaks(subject19_mac):
     _accept(*subject19_mac)
