@@ -514,15 +514,24 @@ def test_bad_recruitment_method_is_one_line(capsys, tmp_path):
 @pytest.mark.parametrize("tendon", [
     "rigid",
     pytest.param("compliant", marks=pytest.mark.xfail(strict=True, reason=(
-        "the two-pass compliant-tendon recruitment is rough in the design: central differences "
-        "range -0.00033..-0.0089 over h = 1e-2..1e-4 around an analytic -0.00890 (rigid: "
-        "-0.018929..-0.018937 at h = 3e-3..1e-3 around -0.018938)")))])
+        "the two-pass compliant-tendon recruitment is piecewise smooth in the design with kinks "
+        "every few 1e-3 (the slope goes +0.025 -> -0.009 at -1.8e-3 in log k; between kinks the "
+        "analytic gradient matches the change of f): over +-2e-2 the derivative's mean (Simpson, "
+        "41 points) is 0.003529 against the central difference's 0.003545 (4.4e-3 relative; "
+        "rigid: within 1e-4), and the derivative at 0 is -0.00883")))])
 def test_design_gradient_through_dynamic_recruitment(tendon):
     """d/d(femur strap stiffness) of MAC's smooth peak activation (hybrid simulation -> dynamic
     recruitment), default motion, 100 frames after a 0.5 s lead-in and 40 ms: float64 central
     differences to 1e-4. (Right after the start the exo is still settling from the standing
     fit, actuators clamp at +-4000 N and the objective is rough: differences there range
-    -0.090..-0.127 over h = 1e-2..1e-4.)"""
+    -0.090..-0.127 over h = 1e-2..1e-4.)
+
+    f carries ~1.5e-8 of noise (the cubic-fit residual of 21 values over +-2e-3; twice the solver
+    iterations leave it), so no central difference at a point gets below ~6e-4 relative (noise /
+    h against the curvature's h^2; at h = 1e-3 they scatter by ~7e-4). The central difference
+    over h = 2e-2 (noise ~3e-5 of it) is compared with what it measures exactly, the mean of the
+    derivative over [-h, h]: the analytic gradient at 41 points, Simpson's rule (measured
+    1.5e-5 relative with 81 points; the objective is smooth over +-3e-2 here)."""
     import warnings
 
     from exojax.exo.design import default_design
@@ -543,9 +552,9 @@ def test_design_gradient_through_dynamic_recruitment(tendon):
     vg = jax.jit(jax.value_and_grad(loss))     # one compile for the derivative and the differences
     g = float(vg(0.0)[1])
     fj = lambda x: vg(x)[0]  # noqa: E731
-    # the solver leaves ~1e-8 of noise in f: central differences drift below h ~ 3e-4; at
-    # h = 1e-3 (rigid) they agree with the analytic derivative to 3e-5 relative (3e-3: 5e-4, the
-    # curvature)
-    h = 1e-3
+    from scipy.integrate import simpson
+    h = 2e-2
+    xs = np.linspace(-h, h, 41)
+    mean_g = simpson([float(vg(x)[1]) for x in xs], x=xs) / (2 * h)
     fd = (float(fj(h)) - float(fj(-h))) / (2 * h)
-    assert abs(g - fd) <= 1e-4 * abs(fd) and abs(fd) > 0, (g, fd)
+    assert abs(mean_g - fd) <= 1e-4 * abs(fd) and abs(fd) > 0, (g, mean_g, fd)

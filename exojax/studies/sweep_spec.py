@@ -3,8 +3,9 @@
 A grid gives each parameter ``lo:hi:n`` (``:log`` for log spacing) and takes every combination;
 samples give each parameter ``lo:hi`` (``:log``) and draw ``N`` seeded random or Latin-hypercube
 points; a family of the optimizer's design space (``strap_sites``, or ``all``) stands for each of
-its parameters over its physical bounds. Names are the design's own (``strap.femur.k.0`` is the fore-aft element of the femur
-strap stiffness, ``geometry.femur_length`` a scalar), as in ``--design`` files.
+its parameters over its physical bounds. Names are the design's own (``strap.femur.k.0`` is the
+fore-aft element of the femur strap stiffness, ``geometry.femur_length`` a scalar), as in
+``--design`` files.
 """
 from __future__ import annotations
 
