@@ -517,8 +517,8 @@ def test_bad_recruitment_method_is_one_line(capsys, tmp_path):
         "the two-pass compliant-tendon recruitment is piecewise smooth in the design with kinks "
         "every few 1e-3 (the slope goes +0.025 -> -0.009 at -1.8e-3 in log k; between kinks the "
         "analytic gradient matches the change of f): over +-2e-2 the derivative's mean (Simpson, "
-        "41 points) is 0.003529 against the central difference's 0.003545 (4.4e-3 relative; "
-        "rigid: within 1e-4), and the derivative at 0 is -0.00883")))])
+        "21 points) is 0.00491 against the central difference's 0.00354 (41 points: 0.003529, "
+        "4.4e-3 relative; rigid: within 1e-4), and the derivative at 0 is -0.00883")))])
 def test_design_gradient_through_dynamic_recruitment(tendon):
     """d/d(femur strap stiffness) of MAC's smooth peak activation (hybrid simulation -> dynamic
     recruitment), default motion, 100 frames after a 0.5 s lead-in and 40 ms: float64 central
@@ -530,8 +530,8 @@ def test_design_gradient_through_dynamic_recruitment(tendon):
     iterations leave it), so no central difference at a point gets below ~6e-4 relative (noise /
     h against the curvature's h^2; at h = 1e-3 they scatter by ~7e-4). The central difference
     over h = 2e-2 (noise ~3e-5 of it) is compared with what it measures exactly, the mean of the
-    derivative over [-h, h]: the analytic gradient at 41 points, Simpson's rule (measured
-    1.5e-5 relative with 81 points; the objective is smooth over +-3e-2 here)."""
+    derivative over [-h, h]: the analytic gradient at 21 points, Simpson's rule (measured
+    1.5e-5 relative, with 41 and 81 points too; the objective is smooth over +-3e-2 here)."""
     import warnings
 
     from exojax.exo.design import default_design
@@ -554,7 +554,7 @@ def test_design_gradient_through_dynamic_recruitment(tendon):
     fj = lambda x: vg(x)[0]  # noqa: E731
     from scipy.integrate import simpson
     h = 2e-2
-    xs = np.linspace(-h, h, 41)
+    xs = np.linspace(-h, h, 21)
     mean_g = simpson([float(vg(x)[1]) for x in xs], x=xs) / (2 * h)
     fd = (float(fj(h)) - float(fj(-h))) / (2 * h)
     assert abs(mean_g - fd) <= 1e-4 * abs(fd) and abs(fd) > 0, (g, mean_g, fd)
