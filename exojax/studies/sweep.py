@@ -131,6 +131,7 @@ class Engine:
         designs = design_batch(self.base, names, vals)
         out = jax.device_get(self.batched(controller, chunk)(designs))
         designs = jax.device_get(designs)
+        human_q = np.asarray(self.study.inputs.exo_q)[self.subject.cycle]   # what the exo joints follow
         rows = []
         for i in range(n):
             r = jax.tree_util.tree_map(lambda a, i=i: a[i], out)
@@ -139,9 +140,8 @@ class Engine:
             row = flatten(summarize(self.subject, r))
             row.update(limit_columns(r["strap_peak"], r["strap_excess"], r["actuator_excess"]))
             # what `exojax run` refuses as diverged: metrics NaN or meaningless, never comfortable
-            lag = np.asarray(r["exo"].q) - np.asarray(self.study.inputs.exo_q)[self.subject.cycle]
             row["diverged"] = first_divergence({**r["exo"]._asdict(), "muscle activation":
-                                                r["recruitment"].activation}, lag) is not None
+                                                r["recruitment"].activation}, r["exo"].q - human_q) is not None
             if row["diverged"]:
                 row.update({k: float("nan") for k in row if k.startswith("comfort_excess.")}, comfort_ok=False)
             row.update({f"objective.{k}": float(v) for k, v in r.get("objective", {}).items()})

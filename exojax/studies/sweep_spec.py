@@ -212,10 +212,14 @@ def parse_params(text, where, grid):
             raise InputError(where, f"'{name}': empty range {lo:g}:{hi:g}")
         if log and lo <= 0:
             raise InputError(where, f"'{name}': a log range needs lo > 0, got {lo:g}")
-        if any(p.name == name for p in params):
-            raise InputError(where, f"parameter '{name}' given twice")
-        params.append(Param(name, lo, hi, n, log))
+        _append(params, Param(name, lo, hi, n, log), where)
     return tuple(params)
+
+
+def _append(params, p, where):
+    if any(q.name == p.name for q in params):
+        raise InputError(where, f"parameter '{p.name}' given twice")
+    params.append(p)
 
 
 def check_bounds(params, where, base=None, bounds=None):
