@@ -511,28 +511,29 @@ def test_bad_recruitment_method_is_one_line(capsys, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("tendon", [
-    "rigid",
-    pytest.param("compliant", marks=pytest.mark.xfail(strict=True, reason=(
-        "the two-pass compliant-tendon recruitment is piecewise smooth in the design with kinks "
-        "every few 1e-3 (the slope goes +0.025 -> -0.009 at -1.8e-3 in log k; between kinks the "
-        "analytic gradient matches the change of f): over +-2e-2 the derivative's mean (Simpson, "
-        "21 points) is 0.00491 against the central difference's 0.00354 (41 points: 0.003529, "
-        "4.4e-3 relative; rigid: within 1e-4), and the derivative at 0 is -0.00883")))])
-def test_design_gradient_through_dynamic_recruitment(tendon):
-    """d/d(femur strap stiffness) of MAC's smooth peak activation (hybrid simulation -> dynamic
-    recruitment), default motion, 100 frames after a 0.5 s lead-in and 40 ms: float64 central
-    differences to 1e-4. (Right after the start the exo is still settling from the standing
-    fit, actuators clamp at +-4000 N and the objective is rough: differences there range
-    -0.090..-0.127 over h = 1e-2..1e-4.)
+@pytest.mark.parametrize("tendon, x0, h, point_h", [("rigid", 0.0, 2e-2, 3e-4), ("compliant", 1.4e-2, 3.7e-3, None)])
+def test_design_gradient_through_dynamic_recruitment(tendon, x0, h, point_h):
+    """d/d(log femur strap stiffness) of MAC's smooth peak activation (hybrid simulation ->
+    dynamic recruitment), default motion, 100 frames after a 0.5 s lead-in and 40 ms, in float64.
 
-    f carries ~1.5e-8 of noise (the cubic-fit residual of 21 values over +-2e-3; twice the solver
-    iterations leave it), so no central difference at a point gets below ~6e-4 relative (noise /
-    h against the curvature's h^2; at h = 1e-3 they scatter by ~7e-4). The central difference
-    over h = 2e-2 (noise ~3e-5 of it) is compared with what it measures exactly, the mean of the
-    derivative over [-h, h]: the analytic gradient at 21 points, Simpson's rule (measured
-    1.5e-5 relative, with 41 and 81 points too; the objective is smooth over +-3e-2 here)."""
+    The objective is piecewise smooth: where the QP's active set changes (a rate bound of a
+    peaking muscle), its slope jumps. With rigid tendons none does within +-3e-2 of x0 = 0; with
+    compliant tendons (two solves) they come every few 1e-3 (around this interval: by 5.5e-5
+    near 9.7e-3 and by 1.2e-2 near 1.83e-2). Between them the analytic derivative is the derivative.
+    f carries rounding noise (the polish's linear solves; compliant tendons differentiate the
+    first solve's forces in time): ~1.4e-10 rigid, ~2e-9 compliant (quadratic-fit residuals of
+    21 values over +-2e-4).
+
+    Checks: the central difference over [x0 - h, x0 + h] (a kink-free interval) equals the mean of
+    the analytic derivative over it (21 gradients, Simpson's rule; 11 and 41 points give the
+    same mean to 4e-6) to 1e-4 (measured 5e-7 rigid, 4e-5 compliant: the noise
+    over 2h); rigid also pointwise, the central difference at h = 3e-4 against the derivative at
+    x0 to 1e-4 (6e-6; the compliant noise over the widest kink-free h leaves ~1e-4 there).
+    (Right after the start the exo is still settling from the standing fit, actuators clamp at
+    +-4000 N and the objective is rough: hence the 40 ms.)"""
     import warnings
+
+    from scipy.integrate import simpson
 
     from exojax.exo.design import default_design
     from exojax.human.subject import prepare
@@ -550,11 +551,13 @@ def test_design_gradient_through_dynamic_recruitment(tendon):
         d["strap"]["femur"]["k"] = d["strap"]["femur"]["k"] * jnp.exp(log_k)
         return f(d)[0]
     vg = jax.jit(jax.value_and_grad(loss))     # one compile for the derivative and the differences
-    g = float(vg(0.0)[1])
-    fj = lambda x: vg(x)[0]  # noqa: E731
-    from scipy.integrate import simpson
-    h = 2e-2
-    xs = np.linspace(-h, h, 21)
+
+    def central(step):
+        return (float(vg(x0 + step)[0]) - float(vg(x0 - step)[0])) / (2 * step)
+    xs = x0 + np.linspace(-h, h, 21)
     mean_g = simpson([float(vg(x)[1]) for x in xs], x=xs) / (2 * h)
-    fd = (float(fj(h)) - float(fj(-h))) / (2 * h)
-    assert abs(mean_g - fd) <= 1e-4 * abs(fd) and abs(fd) > 0, (g, mean_g, fd)
+    fd = central(h)
+    assert abs(mean_g - fd) <= 1e-4 * abs(fd) and abs(fd) > 0, (mean_g, fd)
+    if point_h is not None:
+        g, fd = float(vg(x0)[1]), central(point_h)
+        assert abs(g - fd) <= 1e-4 * abs(fd), (g, fd)

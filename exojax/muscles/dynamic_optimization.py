@@ -21,10 +21,13 @@ augmented-Lagrangian solves from the interior-point multipliers,
 
     x <- H^{-1} (-g - G_A^T (lam - K h_A)),   lam <- lam + K (G_A x - h_A),
 
-land on the KKT point of A (the plain interior-point iterate is only as accurate as its barrier;
-KAPPA is moderate because the block sweep loses ~KAPPA x eps to cancellation along chains of
-active rate rows). If the polish ever leaves the feasible set, the interior-point iterate is
-kept. Gradients: with the solve stop_gradient'ed, x = x* + dx(r - sg(r)), r = Q(theta) x* +
+land on the KKT point of A (the plain interior-point iterate is only as accurate as its barrier).
+KAPPA sets the rounding error: the solves lose ~KAPPA x cond(Q) x eps. At KAPPA = 1e5 the
+polished activations of the default cycle's first compliant-tendon solve scattered by ~4e-6
+between nearby inputs, which that tendon's time derivative amplifies into the objective
+(~1.3e-7 of noise); at 1e3, 8e-8 and 2e-9 (rigid tendons: 1.6e-8 -> 1.4e-10). Five steps per
+round still converge the active rows (at 1e2 the elastic rows do not, and the polish falls back).
+If the polish ever leaves the feasible set, the interior-point iterate is kept. Gradients: with the solve stop_gradient'ed, x = x* + dx(r - sg(r)), r = Q(theta) x* +
 g(theta), where dx(.) solves the tangent problem min 1/2 dx.Q dx + r.dx s.t. G_A dx = 0 by the
 same augmented-Lagrangian steps on the held factor: the value is x*, the derivative the
 implicit-function derivative of the KKT system with A held as equalities (central differences
@@ -63,7 +66,7 @@ def _half_grad(mesh, x, B, d, w):
     return to_nodes(mesh, a - jnp.einsum("tjm,tj->tm", B, wres))
 
 
-KAPPA = 1e5   # active-constraint penalty of the derivative's Newton matrix, relative to diag(Q)
+KAPPA = 1e3   # active-constraint penalty of the polish's Newton matrix, relative to diag(Q)
 
 
 def _row_weights(Q, rows=None):
@@ -79,7 +82,7 @@ def _row_weights(Q, rows=None):
     return out + (KAPPA * top / jnp.maximum(jnp.sum(rows.E ** 2, -1), 1e-30),)
 
 
-def _polish(Q, g, p, q, x_ipm, s, z, rows=None, rounds=3, steps=4):
+def _polish(Q, g, p, q, x_ipm, s, z, rows=None, rounds=3, steps=5):
     """Primal-dual active-set rounds from the interior-point iterate: A = {lam + K (Gx - h) > 0},
     each round a few augmented-Lagrangian solves on A. Elastic frame rows whose multiplier
     reaches rho are exceeded: they leave A and keep lam = rho (a linear cost term). Returns x,
