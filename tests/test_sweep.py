@@ -5,6 +5,7 @@ the batched case function compiles once per process.
 """
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -173,6 +174,22 @@ def test_resume_with_another_chunk_size_is_refused(local, capsys):
     argv = [a if a != "2" else "3" for a in SWEEP]     # --chunk 2 -> --chunk 3
     rc, err = run_error(capsys, argv + ["--out", str(out)])
     assert rc == 2 and len(err) == 1 and "started with --chunk 2" in err[0], err
+
+
+def test_resume_of_an_older_table_format_is_refused(local, tmp_path, capsys):
+    """A sweep directory whose chunks were written by an exojax with other columns (no
+    table_format in its manifest: before the diverged column) is refused, untouched, rather than
+    failing to concatenate the tables after computing the missing chunks."""
+    out = tmp_path / "old"
+    shutil.copytree(local[0], out)
+    manifest = json.loads((out / "sweep.json").read_text())
+    del manifest["table_format"]
+    (out / "sweep.json").write_text(json.dumps(manifest))
+    (out / "chunks" / "mac-00001.parquet").unlink()
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*"))
+    rc, err = run_error(capsys, SWEEP + ["--out", str(out)])
+    assert rc == 2 and len(err) == 1 and "holds chunk tables of format 1" in err[0], err
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*")) == before
 
 
 def test_latin_hypercube_and_random_samples():

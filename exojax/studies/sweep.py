@@ -244,17 +244,27 @@ def identity(spec, setup, controllers):
     return {"spec": spec.to_json(), "setup": setup.to_json(), "controllers": list(controllers)}
 
 
+# the chunk tables' format: bumped whenever the columns of a row change (2: the diverged
+# column), so a resume never concatenates chunks of two formats
+TABLE_FORMAT = 2
+
+
 def check_manifest(out, identity, chunk):
     """The chunk size of the sweep already in ``out`` (or ``chunk``); InputError when ``out`` holds
-    a different sweep or the sweep was started with another chunk size."""
+    a different sweep, chunk tables of another format, or the sweep was started with another
+    chunk size."""
     path = Path(out) / "sweep.json"
     if not path.exists():
         return chunk
     try:
         old = json.loads(path.read_text())
         old_digest, old_chunk = old["digest"], int(old["chunk"])
+        old_format = int(old.get("table_format", 1))
     except (OSError, ValueError, KeyError, TypeError):
         raise InputError(path, "not a sweep manifest (use another --out)") from None
+    if old_format != TABLE_FORMAT:
+        raise InputError(out, f"holds chunk tables of format {old_format} (another exojax version; this one "
+                              f"writes format {TABLE_FORMAT}); use another --out")
     if old_digest != spec_digest(identity):
         raise InputError(out, "holds a different sweep (other parameters, controllers or human options); "
                               "use another --out")
@@ -282,7 +292,7 @@ def run_sweep(out, spec, setup, controllers, summarize, chunk=None, ray_address=
             chunk = ray.get(ray.remote(_task_chunk_size).remote(setup, controllers[0], len(values)))
     out.mkdir(parents=True, exist_ok=True)
     if not (out / "sweep.json").exists():
-        _write_json(out / "sweep.json", {"digest": spec_digest(ident), "chunk": chunk, **ident,
+        _write_json(out / "sweep.json", {"digest": spec_digest(ident), "chunk": chunk, "table_format": TABLE_FORMAT, **ident,
                                          "n_designs": len(values)})
     jobs = [(c, k) for c in controllers for k in range(-(-len(values) // chunk))]
     todo = [j for j in jobs if not chunk_path(out, *j).exists()]
