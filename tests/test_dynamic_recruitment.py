@@ -519,14 +519,15 @@ def test_design_gradient_through_dynamic_recruitment(tendon, x0, h, point_h):
     The objective is piecewise smooth: where the QP's active set changes (a rate bound of a
     peaking muscle), its slope jumps. With rigid tendons none does within +-3e-2 of x0 = 0; with
     compliant tendons (two solves) they come every few 1e-3 (around this interval: by 5.5e-5
-    near 9.7e-3 and by 1.2e-2 near 1.83e-2). Between them the analytic derivative is the derivative.
+    near 9.7e-3 and by 1.2e-2 near 1.83e-2). Between them the analytic derivative is the
+    derivative.
     f carries rounding noise (the polish's linear solves; compliant tendons differentiate the
     first solve's forces in time): ~1.4e-10 rigid, ~2e-9 compliant (quadratic-fit residuals of
     21 values over +-2e-4).
 
     Checks: the central difference over [x0 - h, x0 + h] (a kink-free interval) equals the mean of
     the analytic derivative over it (21 gradients, Simpson's rule; 11 and 41 points give the
-    same mean to 4e-6) to 1e-4 (measured 5e-7 rigid, 4e-5 compliant: the noise
+    same mean to 4e-6) to 1e-4 (measured 5e-7 rigid, 6e-5 compliant: the noise
     over 2h); rigid also pointwise, the central difference at h = 3e-4 against the derivative at
     x0 to 1e-4 (6e-6; the compliant noise over the widest kink-free h leaves ~1e-4 there).
     (Right after the start the exo is still settling from the standing fit, actuators clamp at

@@ -27,9 +27,10 @@ polished activations of the default cycle's first compliant-tendon solve scatter
 between nearby inputs, which that tendon's time derivative amplifies into the objective
 (~1.3e-7 of noise); at 1e3, 8e-8 and 2e-9 (rigid tendons: 1.6e-8 -> 1.4e-10). Five steps per
 round still converge the active rows (at 1e2 the elastic rows do not, and the polish falls back).
-If the polish ever leaves the feasible set, the interior-point iterate is kept. Gradients: with the solve stop_gradient'ed, x = x* + dx(r - sg(r)), r = Q(theta) x* +
-g(theta), where dx(.) solves the tangent problem min 1/2 dx.Q dx + r.dx s.t. G_A dx = 0 by the
-same augmented-Lagrangian steps on the held factor: the value is x*, the derivative the
+If the polish ever leaves the feasible set, the interior-point iterate is kept. Gradients: with
+the solve stop_gradient'ed, x = x* + dx(r - sg(r)), r = Q(theta) x* + g(theta), where dx(.)
+solves the tangent problem min 1/2 dx.Q dx + r.dx s.t. G_A dx = 0 by the same
+augmented-Lagrangian steps on the held factor: the value is x*, the derivative the
 implicit-function derivative of the KKT system with A held as equalities (central differences
 agree to ~1e-6, tests/test_dynamic_recruitment.py). At an active-set change it is one-sided.
 """

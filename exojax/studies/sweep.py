@@ -292,8 +292,8 @@ def run_sweep(out, spec, setup, controllers, summarize, chunk=None, ray_address=
             chunk = ray.get(ray.remote(_task_chunk_size).remote(setup, controllers[0], len(values)))
     out.mkdir(parents=True, exist_ok=True)
     if not (out / "sweep.json").exists():
-        _write_json(out / "sweep.json", {"digest": spec_digest(ident), "chunk": chunk, "table_format": TABLE_FORMAT, **ident,
-                                         "n_designs": len(values)})
+        _write_json(out / "sweep.json", {"digest": spec_digest(ident), "chunk": chunk, "table_format": TABLE_FORMAT,
+                                         **ident, "n_designs": len(values)})
     jobs = [(c, k) for c in controllers for k in range(-(-len(values) // chunk))]
     todo = [j for j in jobs if not chunk_path(out, *j).exists()]
     stats = {"chunks": len(jobs), "computed": 0, "skipped": len(jobs) - len(todo), "chunk": chunk,
