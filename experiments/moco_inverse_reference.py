@@ -32,6 +32,10 @@ MUSCLES = {   # exojax's reported groups (left leg) -> gait2392 names in final.o
     "bflh": ["bifemlh_l"], "bfsh": ["bifemsh_l"], "glmax": ["glut_max1_l", "glut_max2_l", "glut_max3_l"],
     "recfem": ["rect_fem_l"], "vaslat": ["vas_lat_l"], "vasmed": ["vas_med_l"], "soleus": ["soleus_l"],
     "gasmed": ["med_gas_l"]}
+# --tendon compliant: the muscles (both sides) whose tendons are compliant, the others rigid. None
+# of the sets tried converged on this cycle (README, MocoInverse reference): every muscle; the 32
+# with tendon slack >= 2 optimal fibre lengths (exojax's rule); soleus + gastrocnemii; soleus.
+COMPLIANT = "soleus,med_gas,lat_gas"
 LEG_COORDS = [f"{c}_{s}" for s in "rl" for c in ("hip_flexion", "hip_adduction", "hip_rotation",
                                                  "knee_angle", "ankle_angle", "subtalar_angle", "mtp_angle")]
 
@@ -57,7 +61,7 @@ def external_loads_xml(path):
 """)
 
 
-def model_processor(osim, work, tendon):
+def model_processor(osim, work, tendon, compliant=COMPLIANT):
     loads = work / "external_loads.xml"
     external_loads_xml(loads)
     model = osim.Model(str(DATA / "Models" / "final.osim"))
@@ -73,7 +77,14 @@ def model_processor(osim, work, tendon):
     if tendon == "compliant":
         mp.append(osim.ModOpUseImplicitTendonComplianceDynamicsDGF())
     mp.append(osim.ModOpAddReserves(1.0))
-    return mp
+    if tendon == "rigid":
+        return mp
+    model = mp.process()
+    names = compliant.split(",")
+    for m in model.getMuscles():
+        osim.DeGrooteFregly2016Muscle.safeDownCast(m).set_ignore_tendon_compliance(
+            names != ["all"] and m.getName()[:-2] not in names)
+    return osim.ModelProcessor(model)
 
 
 def kinematics(osim):
@@ -89,7 +100,7 @@ def solve(args):
     work.mkdir(parents=True, exist_ok=True)
     inv = osim.MocoInverse()
     inv.setName(f"subject19_{args.tendon}")
-    inv.setModel(model_processor(osim, work, args.tendon))
+    inv.setModel(model_processor(osim, work, args.tendon, args.compliant))
     inv.setKinematics(kinematics(osim))
     inv.set_initial_time(CYCLE[0])
     inv.set_final_time(CYCLE[1])
@@ -104,7 +115,7 @@ def solve(args):
     (work / f"solve_{args.tendon}.json").write_text(json.dumps(
         {"wall_s": wall, "mesh_interval_s": args.mesh, "success": bool(moco.success()),
          "status": moco.getStatus(), "iterations": int(moco.getNumIterations()),
-         "threads": os.cpu_count()}))
+         "threads": os.cpu_count(), "compliant": args.compliant if args.tendon == "compliant" else None}))
     print(f"solved in {wall:.0f} s, status {moco.getStatus()}")
 
 
@@ -113,7 +124,7 @@ def analyze(args):
     work = Path(args.work)
     meta = json.loads((work / f"solve_{args.tendon}.json").read_text())
     traj = osim.MocoTrajectory(str(work / f"solution_{args.tendon}.sto"))
-    model = model_processor(osim, work, args.tendon).process()
+    model = model_processor(osim, work, args.tendon, args.compliant).process()
     model.initSystem()
     kin = kinematics(osim).process(model)
     model.addComponent(osim.PositionMotion.createFromTable(model, kin, False))
@@ -206,6 +217,8 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("stage", choices=("solve", "analyze", "compare"))
     p.add_argument("--tendon", choices=("rigid", "compliant"), default="rigid")
+    p.add_argument("--compliant", default=COMPLIANT,
+                   help="--tendon compliant: gait2392 muscle names without the side, comma-separated, or 'all'")
     p.add_argument("--mesh", type=float, default=0.02)
     p.add_argument("--work", default="/tmp/moco_subject19")
     p.add_argument("--out", help="compare: JSON file for the comparison")
