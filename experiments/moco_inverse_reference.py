@@ -77,13 +77,12 @@ def model_processor(osim, work, tendon, compliant=COMPLIANT):
     if tendon == "compliant":
         mp.append(osim.ModOpUseImplicitTendonComplianceDynamicsDGF())
     mp.append(osim.ModOpAddReserves(1.0))
-    if tendon == "rigid":
+    if tendon == "rigid" or compliant == "all":
         return mp
     model = mp.process()
     names = compliant.split(",")
     for m in model.getMuscles():
-        osim.DeGrooteFregly2016Muscle.safeDownCast(m).set_ignore_tendon_compliance(
-            names != ["all"] and m.getName()[:-2] not in names)
+        osim.DeGrooteFregly2016Muscle.safeDownCast(m).set_ignore_tendon_compliance(m.getName()[:-2] not in names)
     return osim.ModelProcessor(model)
 
 
@@ -124,7 +123,7 @@ def analyze(args):
     work = Path(args.work)
     meta = json.loads((work / f"solve_{args.tendon}.json").read_text())
     traj = osim.MocoTrajectory(str(work / f"solution_{args.tendon}.sto"))
-    model = model_processor(osim, work, args.tendon, args.compliant).process()
+    model = model_processor(osim, work, args.tendon, meta.get("compliant") or COMPLIANT).process()   # as solved
     model.initSystem()
     kin = kinematics(osim).process(model)
     model.addComponent(osim.PositionMotion.createFromTable(model, kin, False))
@@ -218,7 +217,7 @@ def main():
     p.add_argument("stage", choices=("solve", "analyze", "compare"))
     p.add_argument("--tendon", choices=("rigid", "compliant"), default="rigid")
     p.add_argument("--compliant", default=COMPLIANT,
-                   help="--tendon compliant: gait2392 muscle names without the side, comma-separated, or 'all'")
+                   help="solve --tendon compliant: gait2392 muscle names without the side, comma-separated, or 'all' (analyze takes the solve's)")
     p.add_argument("--mesh", type=float, default=0.02)
     p.add_argument("--work", default="/tmp/moco_subject19")
     p.add_argument("--out", help="compare: JSON file for the comparison")
