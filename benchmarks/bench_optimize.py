@@ -1,10 +1,11 @@
 """Benchmark one design-optimization step: compile time, warm time per step, gradient/forward ratio.
 
-Usage: python benchmarks/bench_optimize.py [--lead-in 1.0] [--repeats 3]
+Usage: python benchmarks/bench_optimize.py [--lead-in 1.0] [--repeats 7]
 Default motion, MAC, the paper's design, all families of models/design_space.json. The forward
 is the same objective (simulation, recruitment, penalties) without the gradient; a step is one
-value-and-grad plus the optax update and the orbax checkpoint. The persistent compile cache is
-off here so compile times are honest.
+value-and-grad plus the optax update and the orbax checkpoint. Forward and value-and-grad are
+timed interleaved (best of --repeats rounds each), so their ratio is within the same spells.
+The persistent compile cache is off here so compile times are honest.
 """
 import argparse
 import atexit
@@ -18,6 +19,7 @@ import jax
 import jax.numpy as jnp
 
 import exojax  # noqa: F401  (x64)
+from _timing import interleaved
 
 _cache = tempfile.mkdtemp(prefix="bench_optimize_")
 atexit.register(shutil.rmtree, _cache, True)
@@ -27,7 +29,7 @@ jax.config.update("jax_compilation_cache_dir", _cache)
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lead-in", type=float, default=1.0)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
     import numpy as np
 
@@ -49,19 +51,15 @@ def main():
     vg = jax.jit(jax.value_and_grad(loss, has_aux=True))
     out = {"frames_simulated": len(sub.track.time), "frames_objective": len(sub.cycle_time),
            "parameters": space.size}
+    comp = {}
     for name, fn in (("forward", fwd), ("value_and_grad", vg)):
         t = time.perf_counter()
-        c = fn.lower(z, ref).compile()
+        comp[name] = fn.lower(z, ref).compile()
         out[f"{name}_compile_s"] = time.perf_counter() - t
-        jax.block_until_ready(c(z, ref))
-        best = np.inf
-        for _ in range(args.repeats):
-            t = time.perf_counter()
-            jax.block_until_ready(c(z, ref))
-            best = min(best, time.perf_counter() - t)
-        out[f"{name}_warm_s"] = best
-        if name == "value_and_grad":
-            step_fn = c
+    warm = interleaved(list(comp.values()), z, ref, rounds=args.repeats)
+    for name, w in zip(comp, warm):
+        out[f"{name}_warm_s"] = w
+    step_fn = comp["value_and_grad"]
     out["gradient_forward_ratio"] = out["value_and_grad_warm_s"] / out["forward_warm_s"]
     # a whole optimizer step: value-and-grad, optax update, orbax checkpoint
     s = Settings(families=space.families)
@@ -71,7 +69,7 @@ def main():
     ck = Checkpoints(tmp)
     ck.start(s, space)
     best = np.inf
-    for k in range(args.repeats):
+    for k in range(3):
         t = time.perf_counter()
         _, g = step_fn(z, ref)
         u, state = opt.update(g, state, z)

@@ -27,7 +27,7 @@ sys.path.insert(0, str(HERE))
 
 import jax
 import numpy as np
-from _timing import timed
+from _timing import interleaved, timed
 
 import exojax  # noqa: F401
 
@@ -145,7 +145,7 @@ def section_gradient(rep, study_short):
     d = default_design()
     tf, cf = compiled(f, d)
     tg, cg = compiled(jax.grad(f), d)
-    (wf, _), (wg, _) = warm_time(cf, d, repeats=2), warm_time(cg, d, repeats=2)
+    wf, wg = interleaved([cf, cg], d, rounds=5)
     T = len(study_short.subject.track.time)
     rep.add("## Gradient / forward (exojax optimize's peak objective, all design parameters)", "",
             f"{T} steps (dt {study_short.dt * 1e3:.0f} ms, 0.2 s lead-in) + recruitment: forward compile {tf:.1f} s, "
