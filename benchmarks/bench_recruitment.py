@@ -85,8 +85,8 @@ def bench_dynamic(T=671, batch=4):
 
 def moco_ratio(t_dyn):
     """MocoInverse's wall time on subject 19's cycle over the dynamic recruitment's warm time. A
-    solve takes half an hour, so the one stored under tests/data by
-    experiments/moco_inverse_reference.py (run on this kind of machine) is used."""
+    solve takes half an hour or more, so the ones stored under tests/data by
+    experiments/moco_inverse_reference.py (run on this kind of machine) are used."""
     import json
     from pathlib import Path
     for path in sorted((Path(__file__).resolve().parents[1] / "tests" / "data").glob("moco_inverse_subject19_*.json")):

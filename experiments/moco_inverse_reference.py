@@ -10,10 +10,13 @@ muscle recruitment. Not a project dependency: run it with OpenSim from its own v
 and writes a small JSON (activations of the reported muscles, saturation count, reserves per
 coordinate, axial knee joint reaction force in the tibia frame, solve time) to
 tests/data/moco_inverse_subject19_<tendon>.json, which the tests compare against without
-re-solving; `compare` runs exojax's recruitments on the same cycle against it. Model: the subject's own final.osim (92 Thelen muscles) with DeGrooteFregly2016
-muscles, passive fibre forces off, active force-length width x1.5, reserves of optimal force 1 Nm
-on every coordinate (as in OpenSim's exampleMocoInverse), measured GRF as external loads,
-kinematics low-passed at 12 Hz (exojax's default cutoff), 0.02 s mesh.
+re-solving; `compare` runs exojax's recruitments on the same cycle against it. Model: the
+subject's own final.osim (92 Thelen muscles) with DeGrooteFregly2016 muscles, passive fibre
+forces off, active force-length width x1.5, reserves of optimal force 1 Nm on every coordinate
+(as in OpenSim's exampleMocoInverse), measured GRF as external loads, kinematics low-passed at
+12 Hz (exojax's default cutoff), 0.02 s mesh. --tendon rigid: every tendon rigid; --tendon
+compliant: soleus and gastrocnemii compliant (implicit tendon dynamics, fibre damping 0.01),
+the others rigid.
 """
 from __future__ import annotations
 
@@ -32,10 +35,13 @@ MUSCLES = {   # exojax's reported groups (left leg) -> gait2392 names in final.o
     "bflh": ["bifemlh_l"], "bfsh": ["bifemsh_l"], "glmax": ["glut_max1_l", "glut_max2_l", "glut_max3_l"],
     "recfem": ["rect_fem_l"], "vaslat": ["vas_lat_l"], "vasmed": ["vas_med_l"], "soleus": ["soleus_l"],
     "gasmed": ["med_gas_l"]}
-# --tendon compliant: the muscles (both sides) whose tendons are compliant, the others rigid. None
-# of the sets tried converged on this cycle (README, MocoInverse reference): every muscle; the 32
-# with tendon slack >= 2 optimal fibre lengths (exojax's rule); soleus + gastrocnemii; soleus.
+# --tendon compliant: the muscles (both sides) whose tendons are compliant, the others rigid, and
+# the DeGrooteFregly2016 fibre damping. Soleus + gastrocnemii with damping 0.01 converged (688
+# IPOPT iterations); without damping no set tried did (README, MocoInverse reference): every
+# muscle; the 32 with tendon slack >= 2 optimal fibre lengths (exojax's rule); soleus +
+# gastrocnemii; soleus.
 COMPLIANT = "soleus,med_gas,lat_gas"
+FIBER_DAMPING = 0.01
 LEG_COORDS = [f"{c}_{s}" for s in "rl" for c in ("hip_flexion", "hip_adduction", "hip_rotation",
                                                  "knee_angle", "ankle_angle", "subtalar_angle", "mtp_angle")]
 
@@ -61,7 +67,7 @@ def external_loads_xml(path):
 """)
 
 
-def model_processor(osim, work, tendon, compliant=COMPLIANT):
+def model_processor(osim, work, tendon, compliant=COMPLIANT, fiber_damping=0.0):
     loads = work / "external_loads.xml"
     external_loads_xml(loads)
     model = osim.Model(str(DATA / "Models" / "final.osim"))
@@ -74,6 +80,8 @@ def model_processor(osim, work, tendon, compliant=COMPLIANT):
     mp.append(osim.ModOpReplaceMusclesWithDeGrooteFregly2016())
     mp.append(osim.ModOpIgnorePassiveFiberForcesDGF())
     mp.append(osim.ModOpScaleActiveFiberForceCurveWidthDGF(1.5))
+    if fiber_damping:
+        mp.append(osim.ModOpFiberDampingDGF(fiber_damping))
     if tendon == "compliant":
         mp.append(osim.ModOpUseImplicitTendonComplianceDynamicsDGF())
     mp.append(osim.ModOpAddReserves(1.0))
@@ -99,7 +107,7 @@ def solve(args):
     work.mkdir(parents=True, exist_ok=True)
     inv = osim.MocoInverse()
     inv.setName(f"subject19_{args.tendon}")
-    inv.setModel(model_processor(osim, work, args.tendon, args.compliant))
+    inv.setModel(model_processor(osim, work, args.tendon, args.compliant, args.fiber_damping))
     inv.setKinematics(kinematics(osim))
     inv.set_initial_time(CYCLE[0])
     inv.set_final_time(CYCLE[1])
@@ -114,7 +122,8 @@ def solve(args):
     (work / f"solve_{args.tendon}.json").write_text(json.dumps(
         {"wall_s": wall, "mesh_interval_s": args.mesh, "success": bool(moco.success()),
          "status": moco.getStatus(), "iterations": int(moco.getNumIterations()),
-         "threads": os.cpu_count(), "compliant": args.compliant if args.tendon == "compliant" else None}))
+         "threads": os.cpu_count(), "compliant": args.compliant if args.tendon == "compliant" else None,
+         "fiber_damping": args.fiber_damping}))
     print(f"solved in {wall:.0f} s, status {moco.getStatus()}")
 
 
@@ -123,7 +132,8 @@ def analyze(args):
     work = Path(args.work)
     meta = json.loads((work / f"solve_{args.tendon}.json").read_text())
     traj = osim.MocoTrajectory(str(work / f"solution_{args.tendon}.sto"))
-    model = model_processor(osim, work, args.tendon, meta.get("compliant") or COMPLIANT).process()   # as solved
+    model = model_processor(osim, work, args.tendon, meta.get("compliant") or COMPLIANT,
+                            meta.get("fiber_damping", 0.0)).process()   # as solved
     model.initSystem()
     kin = kinematics(osim).process(model)
     model.addComponent(osim.PositionMotion.createFromTable(model, kin, False))
@@ -185,13 +195,16 @@ def compare(args):
                             "max_reserve_nm": max(ref["reserve_peak_nm"].values()),
                             "knee_bw": ref["knee_axial_peak_bw"], "reserve_peak_nm": ref["reserve_peak_nm"],
                             "peak_activation": {g: max(v) for g, v in ref["activation"].items()}}}
-    for label, method, w in (("static", "static", 100.0), ("dynamic", "dynamic", 100.0),
-                             ("dynamic w=1", "dynamic", 1.0)):
-        so = muscle_recruitment(sub, tau, method=method, reserve_weight=w)
+    for label, method, w, tendon in (("static", "static", 100.0, "rigid"),
+                                     ("dynamic", "dynamic", 100.0, "compliant"),
+                                     ("dynamic w=1", "dynamic", 1.0, "compliant"),
+                                     ("dynamic, rigid tendons", "dynamic", 100.0, "rigid")):
+        opts = dict(method=method, reserve_weight=w, tendon=tendon)
+        so = muscle_recruitment(sub, tau, **opts)
         walls = []
         for _ in range(3):    # warm
             t0 = time.perf_counter()
-            a = np.asarray(muscle_recruitment(sub, tau, method=method, reserve_weight=w).activation)
+            a = np.asarray(muscle_recruitment(sub, tau, **opts).activation)
             walls.append(time.perf_counter() - t0)
         wall = min(walls)
         knee = -float(np.min(knee_jrf(sub, {"recruitment": so, "grf": grf, "exo": None}, "l"))) / sub.body_weight
@@ -219,9 +232,14 @@ def main():
     p.add_argument("--compliant", default=COMPLIANT,
                    help="solve --tendon compliant: gait2392 muscle names without the side, comma-separated, or 'all' (analyze takes the solve's)")
     p.add_argument("--mesh", type=float, default=0.02)
+    p.add_argument("--fiber-damping", type=float,
+                   help=f"solve: DeGrooteFregly2016 fibre damping (default {FIBER_DAMPING} with --tendon "
+                        "compliant, 0 (Moco's default) with rigid tendons)")
     p.add_argument("--work", default="/tmp/moco_subject19")
     p.add_argument("--out", help="compare: JSON file for the comparison")
     args = p.parse_args()
+    if args.fiber_damping is None:
+        args.fiber_damping = FIBER_DAMPING if args.tendon == "compliant" else 0.0
     {"solve": solve, "analyze": analyze, "compare": compare}[args.stage](args)
 
 

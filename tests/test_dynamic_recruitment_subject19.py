@@ -140,21 +140,49 @@ def test_subject19_what_any_recruitment_can_reach(subject19):
     assert knee / sub.body_weight <= 13.0                 # 9.1 BW
 
 
-@needs_shared
-@pytest.mark.shared
-def test_subject19_reserves_below_moco_inverse(subject19):
-    """The dynamic recruitment's largest reserve is below MocoInverse's (rigid tendons, the
-    subject's own 92-muscle model, reserves of optimal force 1 Nm) on the same cycle, from the
-    solution stored by experiments/moco_inverse_reference.py."""
+def _moco(tendon):
     import json
     from pathlib import Path
+    return json.loads((Path(__file__).parent / "data" / f"moco_inverse_subject19_{tendon}.json").read_text())
 
+
+@needs_shared
+@pytest.mark.shared
+@pytest.mark.parametrize("tendon", ["rigid", "compliant"])
+def test_subject19_reserves_below_moco_inverse(subject19, tendon):
+    """The dynamic recruitment's largest reserve is below MocoInverse's (the subject's own
+    92-muscle model, reserves of optimal force 1 Nm; rigid tendons, or compliant soleus and
+    gastrocnemii) on the same cycle, from the solutions stored by
+    experiments/moco_inverse_reference.py."""
     from exojax.muscles.reserves import reserve_peaks
-    ref = json.loads((Path(__file__).parent / "data" / "moco_inverse_subject19_rigid.json").read_text())
+    ref = _moco(tendon)
     sub, _, _, out = subject19
     np.testing.assert_allclose(ref["cycle_s"], sub.motion.cycle, atol=1e-3)
     ours = reserve_peaks(sub.human, sub.so_coords, out["dynamic"].residual)
     assert max(ours.values()) < max(ref["reserve_peak_nm"].values()), (ours, ref["reserve_peak_nm"])
+
+
+@needs_shared
+@pytest.mark.shared
+def test_subject19_compliant_tendons_as_moco_inverse(subject19):
+    """Compliant tendons lower the largest ankle reserve and the peak knee load in the dynamic
+    recruitment, as they do in MocoInverse (its stored rigid and compliant solutions: ankle
+    150 -> 88 Nm, knee 13.7 -> 11.2 BW): the long-tendon plantarflexors' fibres are then slower
+    and stronger in push-off, and need less co-contraction."""
+    from exojax.muscles.recruitment import muscle_recruitment
+    from exojax.muscles.reserves import reserve_peaks
+    sub, grf, tau, out = subject19
+
+    def ankle(peaks):
+        return max(v for k, v in peaks.items() if k.startswith("ankle_angle"))
+    moco = {t: _moco(t) for t in ("rigid", "compliant")}
+    assert ankle(moco["compliant"]["reserve_peak_nm"]) < ankle(moco["rigid"]["reserve_peak_nm"])
+    assert moco["compliant"]["knee_axial_peak_bw"] < moco["rigid"]["knee_axial_peak_bw"]
+    rigid = muscle_recruitment(sub, tau, method="dynamic", tendon="rigid")
+    ours = {t: reserve_peaks(sub.human, sub.so_coords, so.residual)
+            for t, so in (("rigid", rigid), ("compliant", out["dynamic"]))}
+    assert ankle(ours["compliant"]) < ankle(ours["rigid"]), ours
+    assert _summary(sub, grf, out["dynamic"])[2] < _summary(sub, grf, rigid)[2]
 
 
 @pytest.fixture(scope="module")
