@@ -168,7 +168,7 @@ def test_subject19_compliant_tendons_as_moco_inverse(subject19):
     """Compliant tendons lower the largest ankle reserve and the peak knee load in the dynamic
     recruitment, as they do in MocoInverse (its stored rigid and compliant solutions: ankle
     150 -> 88 Nm, knee 13.7 -> 11.2 BW): the long-tendon plantarflexors' fibres are then slower
-    and stronger in push-off, and need less co-contraction."""
+    and stronger in push-off."""
     from exojax.muscles.recruitment import muscle_recruitment
     from exojax.muscles.reserves import reserve_peaks
     sub, grf, tau, out = subject19
