@@ -78,7 +78,8 @@ def section_throughput(rep, engine, batches, so_batches):
     rng = np.random.default_rng(0)
     names = ["strap.femur.k.0", "geometry.femur_length"]
     T, Tc = len(study.subject.track.time), len(study.subject.cycle_time)
-    rep.add("## Designs per second against the batch size (MAC, one gait cycle + 1 s lead-in)", "",
+    lead = study.subject.n_lead * study.dt
+    rep.add(f"## Designs per second against the batch size (MAC, one gait cycle + {lead:.2f} s lead-in)", "",
             f"{T} simulated steps per design; recruitment (static optimization, 80 muscles) on the {Tc} "
             "frames of the reported cycle. `jit(vmap(...))` over designs; warm = second call. CPU s: "
             "this process's CPU time in the warm call; on a shared machine designs/s (wall) understates "
