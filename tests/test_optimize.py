@@ -225,8 +225,9 @@ def test_written_design_is_what_exojax_run_measures(default_run, default_mac):
     "measured: MAC's femur strap force peaks with the knee assist in mid-stance (961 N on the paper's "
     "design); this test's 8 steps bring it to 896 N (mean true peak of the six muscles +0.4 %), 25 "
     "steps to 760 N (+2.0 %, 0.480 -> 0.489), and no design of a 1024-design Latin hypercube over the "
-    "design space is within the limits: the comfort limits and the 10 % activation target conflict "
-    "within this design space (see README, Design optimization)"))
+    "design space is within the limits, and where MAC's actuators track its request no cuff position "
+    "carries its share within them (LP bound >= 1.03x, tests/test_strap_bound.py): the comfort limits "
+    "and the 10 % activation target conflict within this design space (see README, Design optimization)"))
 def test_acceptance_targets_on_the_default_cycle(default_mac):
     _accept(*default_mac)
 

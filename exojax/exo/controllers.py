@@ -41,6 +41,7 @@ CONTROLLERS = ("passive", "mic", "mac")
 MAC_RIDGE = 1e-9   # relative Tikhonov term of the least-norm strap-force solve
 # MAC target rows within each side's (hip flexion, hip adduction, hip rotation, knee) block
 MAC_ROWS = (0, 1, 3)
+MAC_SEL = tuple(4 * s + i for s in range(2) for i in MAC_ROWS)   # the same in the 8 hip/knee rows
 # segments of the four straps in the hybrid's order (femur_l, tibia_l, femur_r, tibia_r)
 _STRAP_SEGMENTS = ("femur", "tibia", "femur", "tibia")
 
@@ -54,7 +55,7 @@ def mac_strap_forces(design, tau_M, M_SH):
     """F'_S (12,): least-K^-1-norm strap forces with M_SH F'_S = tau_M on the MAC rows.
     tau_M (8,), M_SH (8, 12) in the static.hip_knee_rows order (hip flexion, adduction,
     rotation, knee per side)."""
-    sel = jnp.array([4 * s + i for s in range(2) for i in MAC_ROWS])
+    sel = jnp.array(MAC_SEL)
     M, t = M_SH[sel], tau_M[sel]
     k = strap_stiffness(design)
     G = (M * k) @ M.T

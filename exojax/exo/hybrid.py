@@ -331,6 +331,12 @@ def _human_arms(static, x, ph):
     return jnp.concatenate(blocks, axis=1)
 
 
+def human_strap_arms(static, x, sites):
+    """M_SH (8, 12) at one frame with the human-side strap points ``sites`` (strap_sites)."""
+    ph = jnp.stack([x.body_pos[LOAD_BODIES.index(n)] + x.seg_R[k] @ sites[k] for k, n in enumerate(STRAPS)])
+    return _human_arms(static, x, ph)
+
+
 def simulate(design, static, inputs, controller, dt):
     """lax.scan of the hybrid step over all frames of ``inputs``; returns StepOut per frame."""
     mx = exo_arrays(static.mx, design, static.fit)

@@ -1,0 +1,89 @@
+"""The least strap force that carries MAC's share of the hip and knee torques, for every cuff
+position of the design space: a linear program per frame.
+
+MAC asks the straps for the muscles' hip and knee torques tau_M (exojax.exo.controllers); where
+the actuators track that request, the straps carry half of the total, S = tau_M = T / 2 with
+T = tau_M + M_SH f (M_SH: human hip/knee torque per unit strap force, f the strap forces). Strap
+forces give S when M_SH f = S on MAC's six rows, and M_SH depends on the design only through the
+cuff positions along the segments (``strap_site`` y), affinely. The least peak of |f_k| / limit_k
+over all f with M_SH f = S is a linear program once each ball |f_k| <= s limit_k is replaced by
+an outer polytope (26 tangent planes): its value bounds the true one from below, whatever the
+strap stiffness, damping, link lengths, offsets or actuator sites.
+"""
+from __future__ import annotations
+
+import copy
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.optimize import linprog
+
+from exojax.exo.controllers import MAC_SEL
+from exojax.exo.hybrid import human_strap_arms, strap_sites
+from exojax.studies.constraints import strap_limits
+
+# unit normals of the 26 planes tangent to the unit ball at the cube's faces, edges and corners
+PLANES = np.array([v / np.linalg.norm(v) for v in itertools.product((-1.0, 0.0, 1.0), repeat=3) if any(v)])
+SITE_SEGMENTS = ("femur", "tibia")
+
+
+def least_peak(M, target, limits):
+    """Lower bound of min over f of max_k |f_k| / limits_k subject to M f = target.
+
+    M (r, 12): torque per strap force component (4 straps x 3); target (r,); limits (4,).
+    inf where no strap forces give the target."""
+    n = M.shape[1]
+    rows = np.zeros((4 * len(PLANES), n + 1))
+    for k in range(4):
+        rows[k * len(PLANES):(k + 1) * len(PLANES), 3 * k:3 * k + 3] = PLANES
+        rows[k * len(PLANES):(k + 1) * len(PLANES), -1] = -limits[k]
+    cost = np.zeros(n + 1)
+    cost[-1] = 1.0
+    res = linprog(cost, A_ub=rows, b_ub=np.zeros(len(rows)), A_eq=np.hstack([M, np.zeros((len(M), 1))]),
+                  b_eq=target, bounds=[(None, None)] * n + [(0.0, None)], method="highs")
+    return res.fun if res.status == 0 else np.inf
+
+
+def frame_arms(design, static, inputs):
+    """(T, 8, 12) M_SH at every frame of inputs (static.hip_knee_rows order)."""
+    sites = strap_sites(design, static)
+    return np.asarray(jax.jit(jax.vmap(lambda x: human_strap_arms(static, x, sites)))(inputs))
+
+
+def site_arms(design, static, inputs):
+    """M_SH as an affine function of the two cuff positions: (M at the design's, dM/d femur site,
+    dM/d tibia site), each (T, 8, 12)."""
+    M = frame_arms(design, static, inputs)
+    slopes = []
+    for seg in SITE_SEGMENTS:
+        d = copy.deepcopy(design)
+        d["strap_site"][seg] = jnp.asarray(d["strap_site"][seg]).at[1].add(0.1)
+        slopes.append((frame_arms(d, static, inputs) - M) / 0.1)
+    return M, *slopes
+
+
+def mac_share(tau, strap, M):
+    """(T, 6) half of the hip/knee torque total on MAC's rows, T / 2 with T = tau_M + M_SH f, from a
+    MAC run's human torques at static.hip_knee_rows (T, 8), strap forces (T, 4, 3) and M_SH."""
+    total = tau + np.einsum("tij,tj->ti", M, strap.reshape(len(strap), -1))
+    return total[:, list(MAC_SEL)] / 2
+
+
+def peak_bound(M, target, frames, limits=None):
+    """Largest least_peak over the frames: no strap forces keep every strap within its limit at
+    that multiple (M (T, 8, 12), target (T, 6))."""
+    lim = np.asarray(strap_limits(limits))
+    return max(least_peak(M[t][list(MAC_SEL)], target[t], lim) for t in frames)
+
+
+def site_grid(arms, sites, target, frames, grid, limits=None):
+    """peak_bound for every pair of cuff positions (femur, tibia) in grid (values of strap_site y);
+    arms: site_arms' triple at the cuff positions ``sites`` (femur y, tibia y). (n, n) array."""
+    M, dMf, dMt = arms
+    out = np.empty((len(grid), len(grid)))
+    for i, yf in enumerate(grid):
+        for j, yt in enumerate(grid):
+            out[i, j] = peak_bound(M + (yf - sites[0]) * dMf + (yt - sites[1]) * dMt, target, frames, limits)
+    return out

@@ -1,0 +1,90 @@
+"""Can any cuff position keep MAC's straps within their comfort limits? issue 8's limits against an LP bound.
+
+Runs MAC with a design (default the paper's) on a motion (default the embedded one) and, per
+frame of the reported cycle (exojax.studies.strap_bound):
+- the share MAC asks of the straps, S = T / 2 (half the hip and knee torque total), and the
+  torques the run's strap forces gave (M_SH f);
+- the least peak strap force, over every split of the four straps' forces that gives S, as a
+  multiple of the comfort limits: at the design's cuff positions and on a grid over the design
+  space's (femur and tibia strap_site y), the other 23 parameters not entering it;
+- the same bound for the run's own strap torques, which its strap forces attain: a check that the
+  bound stays below the run's peak.
+
+    .venv/bin/python experiments/strap_force_bound.py [--design D.json] [--grid 30] [--out bound.json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import exojax  # noqa: F401  (x64)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--design", type=Path, help="design JSON (default: the paper's)")
+    p.add_argument("--motion", help="IK .mot (default: the embedded motion)")
+    p.add_argument("--grf")
+    p.add_argument("--model")
+    p.add_argument("--mass", type=float)
+    p.add_argument("--grid", type=int, default=30, help="cuff positions per segment")
+    p.add_argument("--out", type=Path, help="JSON file for the results")
+    args = p.parse_args()
+    import jax
+
+    from exojax.exo.design import load_design
+    from exojax.studies import strap_bound as sb
+    from exojax.studies.constraints import strap_limits
+    from exojax.studies.design_space import DesignSpace
+    from exojax.studies.study import Study, prepare_subject
+    design = load_design(args.design)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sub = prepare_subject(args.motion, args.grf, args.mass, args.model, design=design)
+        study = Study(sub, 0.001)
+        exo = study.run("mac", design)["exo"]
+    st = study.static
+    x = jax.tree_util.tree_map(lambda a: np.asarray(a)[sub.cycle], study.inputs)
+    arms = sb.site_arms(design, st, x)
+    M = arms[0]
+    tau = np.asarray(exo.tau)[:, list(st.hip_knee_rows)]
+    strap = np.asarray(exo.strap)
+    share = sb.mac_share(tau, strap, M)
+    given = np.einsum("tij,tj->ti", M, strap.reshape(len(strap), -1))[:, list(sb.MAC_SEL)]
+    peak = np.linalg.norm(strap, axis=2) / np.asarray(strap_limits())           # (T, 4)
+    frames = range(len(M))
+    t0 = time.perf_counter()
+    at_design = [sb.peak_bound(M, share, [t]) for t in frames]
+    own = [sb.peak_bound(M, given, [t]) for t in frames]
+    sites = [float(np.asarray(design["strap_site"][s])[1]) for s in sb.SITE_SEGMENTS]
+    ps = DesignSpace.load(["strap_sites"]).params      # one range per segment; the grid spans both
+    lo, hi = min(float(q.lower[0]) for q in ps), max(float(q.upper[0]) for q in ps)
+    grid = np.linspace(lo, hi, args.grid)
+    binding = [t for t in frames if at_design[t] > 0.6]     # a subset of frames: still a lower bound
+    G = sb.site_grid(arms, sites, share, binding, grid)
+    i, j = np.unravel_index(G.argmin(), G.shape)
+    out = {
+        "design": str(args.design or "paper"), "frames": len(M),
+        "run_peak_over_limit": peak.max(0).round(4).tolist(),
+        "run_strap_torque_vs_request_rel": float(np.linalg.norm(given - share) / np.linalg.norm(share)),
+        "bound_at_design_sites": round(max(at_design), 4), "its_frame": int(np.argmax(at_design)),
+        "bound_own_torques": round(max(own), 4),
+        "own_bound_le_run_peak": bool(np.all(np.array(own) <= peak.max(1) * (1 + 1e-7))),
+        "grid": [round(float(lo), 3), round(float(hi), 3), args.grid], "grid_frames": len(binding),
+        "bound_min_over_sites": round(float(G.min()), 4),
+        "at_sites": [round(float(grid[i]), 3), round(float(grid[j]), 3)],
+        "largest_share_within_limits": round(0.5 / float(G.min()), 4),
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
+    print(json.dumps(out, indent=1))
+    if args.out:
+        args.out.write_text(json.dumps(out, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,109 @@
+"""The strap-force LP bound (exojax.studies.strap_bound): against the exact second-order-cone
+optimum, against the strap forces a MAC run attains, and the README's claim that no cuff position
+of the design space carries MAC's share within the comfort limits."""
+import copy
+import itertools
+import warnings
+
+import jax
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from exojax.studies import strap_bound as sb
+
+
+def _exact(M, t, lim, start):
+    """min s s.t. M f = t, |f_k| <= s lim_k, by SLSQP in g_k = f_k / lim_k and u = s^2: a linear
+    objective over the convex set u >= |g_k|^2, smooth, from a feasible start (f, s)."""
+    n = M.shape[1]
+    scale = np.repeat(lim, 3)
+    Ms, ts = M * scale / np.abs(t).max(), t / np.abs(t).max()
+    cons = [{"type": "eq", "fun": lambda z: Ms @ z[:n] - ts}]
+    cons += [{"type": "ineq", "fun": lambda z, k=k: z[n] - z[3 * k:3 * k + 3] @ z[3 * k:3 * k + 3]}
+             for k in range(4)]
+    z0 = np.append(start[:n] / scale, start[n] ** 2)
+    res = minimize(lambda z: z[n], z0, constraints=cons, method="SLSQP", options={"ftol": 1e-12, "maxiter": 1000})
+    assert res.success, res.message
+    return np.sqrt(res.x[n])
+
+
+def _polytope_radius():
+    """Farthest vertex of {f: p . f <= 1 for the 26 planes} from the origin (the ball's is 1)."""
+    best = 0.0
+    for rows in itertools.combinations(sb.PLANES, 3):
+        A = np.array(rows)
+        if abs(np.linalg.det(A)) > 1e-9:
+            v = np.linalg.solve(A, np.ones(3))
+            if np.all(sb.PLANES @ v <= 1 + 1e-9):
+                best = max(best, np.linalg.norm(v))
+    return best
+
+
+def test_least_peak_brackets_the_exact_optimum():
+    rng = np.random.default_rng(3)
+    rho = _polytope_radius()
+    assert 1.0 < rho < 1.2
+    lim = np.array([600.0, 500.0, 600.0, 500.0])
+    for _ in range(5):
+        M = rng.normal(size=(6, 12)) * 0.3
+        t = rng.normal(size=6) * 100
+        lp = sb.least_peak(M, t, lim)
+        f0 = np.linalg.lstsq(M, t, rcond=None)[0]
+        s0 = max(np.linalg.norm(f0[3 * k:3 * k + 3]) / lim[k] for k in range(4))
+        exact = _exact(M, t, lim, np.append(f0, s0))
+        assert exact / rho * (1 - 1e-6) <= lp <= exact * (1 + 1e-6), (lp, exact)
+    assert sb.least_peak(np.zeros((1, 12)), np.ones(1), lim) == np.inf
+
+
+@pytest.fixture(scope="module")
+def mac_run():
+    from exojax.exo.design import default_design
+    from exojax.studies.study import Study, prepare_subject
+    design = default_design()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sub = prepare_subject(design=design)
+        study = Study(sub, 0.001)
+        exo = study.run("mac", design)["exo"]
+    x = jax.tree_util.tree_map(lambda a: np.asarray(a)[sub.cycle], study.inputs)
+    return design, study.static, x, exo
+
+
+def test_bound_below_the_strap_forces_of_a_run(mac_run):
+    """The run's strap forces are one split giving its own strap torques: the bound for those
+    torques cannot exceed their peak over the limits, frame by frame."""
+    from exojax.studies.constraints import strap_limits
+    design, st, x, exo = mac_run
+    M = sb.frame_arms(design, st, x)
+    f = np.asarray(exo.strap)
+    given = np.einsum("tij,tj->ti", M, f.reshape(len(f), -1))[:, list(sb.MAC_SEL)]
+    peak = (np.linalg.norm(f, axis=2) / np.asarray(strap_limits())).max(1)
+    frames = range(0, len(M), 5)
+    bound = np.array([sb.peak_bound(M, given, [t]) for t in frames])
+    assert np.all(bound <= peak[list(frames)] * (1 + 1e-7))
+    assert bound.max() > 0.5 * peak.max()      # and it is not vacuous
+
+
+def test_no_cuff_position_carries_mac_share_within_limits(mac_run):
+    """README (Design optimization): MAC's share needs >= 1.14x the comfort limits at the paper's
+    cuff positions and >= 1.03x at the best ones (the most distal, the grid's corner)."""
+    design, st, x, exo = mac_run
+    arms = sb.site_arms(design, st, x)
+    M, dMf, dMt = arms
+    paper = [float(np.asarray(design["strap_site"][s])[1]) for s in sb.SITE_SEGMENTS]
+    # M_SH is affine in the two cuff positions: the slopes reproduce a direct evaluation
+    d = copy.deepcopy(design)
+    d["strap_site"]["femur"] = np.array([0.0, -0.88, 0.0])
+    d["strap_site"]["tibia"] = np.array([0.0, -0.35, 0.0])
+    direct = sb.frame_arms(d, st, x)
+    affine = M + (-0.88 - paper[0]) * dMf + (-0.35 - paper[1]) * dMt
+    assert np.abs(direct - affine).max() <= 1e-10 * np.abs(direct).max()
+    share = sb.mac_share(np.asarray(exo.tau)[:, list(st.hip_knee_rows)], np.asarray(exo.strap), M)
+    at_paper = np.array([sb.peak_bound(M, share, [t]) for t in range(len(M))])
+    assert at_paper.max() == pytest.approx(1.14, abs=0.01)
+    binding = np.flatnonzero(at_paper > 0.6)
+    grid = sb.site_grid(arms, paper, share, binding, [-0.88, -0.59, -0.30])
+    assert grid.min() == grid[0, 0]
+    assert grid.min() > 1.0
+    assert grid.min() == pytest.approx(1.03, abs=0.01)
