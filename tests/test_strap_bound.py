@@ -1,7 +1,8 @@
 """The strap-force LP bound (exojax.studies.strap_bound): against the exact second-order-cone
-optimum, against the strap forces a MAC run attains, and the README's claim that no cuff position
-of the design space carries MAC's share within the comfort limits."""
+optimum, against the strap forces a MAC run attains, and the README's values: on the default
+motion no cuff position of the design space carries MAC's share within the comfort limits."""
 import copy
+import functools
 import itertools
 import warnings
 
@@ -11,6 +12,7 @@ import pytest
 from scipy.optimize import minimize
 
 from exojax.studies import strap_bound as sb
+from conftest import SUBJECT19, needs_shared
 
 
 def _exact(M, t, lim, start):
@@ -56,18 +58,25 @@ def test_least_peak_brackets_the_exact_optimum():
     assert sb.least_peak(np.zeros((1, 12)), np.ones(1), lim) == np.inf
 
 
-@pytest.fixture(scope="module")
-def mac_run():
+@functools.lru_cache(maxsize=None)
+def _mac_run(motion):
     from exojax.exo.design import default_design
     from exojax.studies.study import Study, prepare_subject
     design = default_design()
+    files = () if motion == "default" else (SUBJECT19 / "IK" / "run400_ik.mot", SUBJECT19 / "ID" / "run400_grf.mot",
+                                            None, SUBJECT19 / "Models" / "final.osim")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sub = prepare_subject(design=design)
+        sub = prepare_subject(*files, design=design)
         study = Study(sub, 0.001)
         exo = study.run("mac", design)["exo"]
     x = jax.tree_util.tree_map(lambda a: np.asarray(a)[sub.cycle], study.inputs)
     return design, study.static, x, exo
+
+
+@pytest.fixture
+def mac_run():
+    return _mac_run("default")
 
 
 def test_bound_below_the_strap_forces_of_a_run(mac_run):
@@ -85,10 +94,14 @@ def test_bound_below_the_strap_forces_of_a_run(mac_run):
     assert bound.max() > 0.5 * peak.max()      # and it is not vacuous
 
 
-def test_no_cuff_position_carries_mac_share_within_limits(mac_run):
-    """README (Design optimization): MAC's share needs >= 1.14x the comfort limits at the paper's
-    cuff positions and >= 1.03x at the best ones (the most distal, the grid's corner)."""
-    design, st, x, exo = mac_run
+# README (Design optimization): the bound at the paper's cuff positions and its least over the
+# design space (at the most distal cuffs, the grid's corner)
+@pytest.mark.parametrize("motion, paper_bound, least", [
+    ("default", 1.14, 1.03), pytest.param("subject19", 0.975, 0.884, marks=needs_shared)])
+def test_mac_share_against_the_comfort_limits(motion, paper_bound, least):
+    """On the default motion no cuff position carries MAC's share within the comfort limits; on
+    subject 19 the distal ones could."""
+    design, st, x, exo = _mac_run(motion)
     arms = sb.site_arms(design, st, x)
     M, dMf, dMt = arms
     paper = [float(np.asarray(design["strap_site"][s])[1]) for s in sb.SITE_SEGMENTS]
@@ -101,9 +114,9 @@ def test_no_cuff_position_carries_mac_share_within_limits(mac_run):
     assert np.abs(direct - affine).max() <= 1e-10 * np.abs(direct).max()
     share = sb.mac_share(np.asarray(exo.tau)[:, list(st.hip_knee_rows)], np.asarray(exo.strap), M)
     at_paper = np.array([sb.peak_bound(M, share, [t]) for t in range(len(M))])
-    assert at_paper.max() == pytest.approx(1.14, abs=0.01)
+    assert at_paper.max() == pytest.approx(paper_bound, abs=0.01)
     binding = np.flatnonzero(at_paper > 0.6)
     grid = sb.site_grid(arms, paper, share, binding, [-0.88, -0.59, -0.30])
     assert grid.min() == grid[0, 0]
-    assert grid.min() > 1.0
-    assert grid.min() == pytest.approx(1.03, abs=0.01)
+    assert grid.min() == pytest.approx(least, abs=0.01)
+    assert (grid.min() > 1.0) == (motion == "default")
