@@ -8,7 +8,9 @@ frame of the reported cycle (exojax.studies.strap_bound):
   multiple of the comfort limits: at the design's cuff positions and on a grid over the design
   space's (femur and tibia strap_site y), the other 23 parameters not entering it;
 - the same bound for the run's own strap torques, which its strap forces attain: a check that the
-  bound stays below the run's peak.
+  bound stays below the run's peak;
+- the exact (ball, not polytope) optimum at the design's cuffs and at the grid's least, by
+  cutting planes: the least over the design space lies between the grid's least and the latter.
 
     .venv/bin/python experiments/strap_force_bound.py [--design D.json] [--grid 30] [--out bound.json]
 """
@@ -68,6 +70,9 @@ def main():
     binding = [t for t in frames if at_design[t] > 0.6]     # a subset of frames: still a lower bound
     G = sb.site_grid(arms, sites, share, binding, grid)
     i, j = np.unravel_index(G.argmin(), G.shape)
+    # the cone optimum (cutting planes, within 1e-4) at the design's cuffs and at the grid's least
+    best = arms[0] + (grid[i] - sites[0]) * arms[1] + (grid[j] - sites[1]) * arms[2]
+    exact = [sb.peak_bound(Mx, share, frames, rtol=1e-4) for Mx in (M, best)]
     out = {
         "design": str(args.design or "paper"), "frames": len(M),
         "run_peak_over_limit": peak.max(0).round(4).tolist(),
@@ -79,6 +84,7 @@ def main():
         "bound_min_over_sites": round(float(G.min()), 4),
         "at_sites": [round(float(grid[i]), 3), round(float(grid[j]), 3)],
         "largest_share_within_limits": round(0.5 / float(G.min()), 4),
+        "exact_at_design_sites": round(exact[0], 4), "exact_at_least_sites": round(exact[1], 4),
         "seconds": round(time.perf_counter() - t0, 1),
     }
     print(json.dumps(out, indent=1))

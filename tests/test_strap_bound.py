@@ -43,9 +43,10 @@ def _polytope_radius():
 
 
 def test_least_peak_brackets_the_exact_optimum():
+    """26 planes: within the polytope's radius below the cone optimum; with cutting planes, at it."""
     rng = np.random.default_rng(3)
     rho = _polytope_radius()
-    assert 1.0 < rho < 1.2
+    assert 1.0 < rho <= sb.RADIUS
     lim = np.array([600.0, 500.0, 600.0, 500.0])
     for _ in range(5):
         M = rng.normal(size=(6, 12)) * 0.3
@@ -55,6 +56,8 @@ def test_least_peak_brackets_the_exact_optimum():
         s0 = max(np.linalg.norm(f0[3 * k:3 * k + 3]) / lim[k] for k in range(4))
         exact = _exact(M, t, lim, np.append(f0, s0))
         assert exact / rho * (1 - 1e-6) <= lp <= exact * (1 + 1e-6), (lp, exact)
+        refined = sb.least_peak(M, t, lim, rtol=1e-4)
+        assert exact * (1 - 2e-4) <= refined <= exact * (1 + 1e-6), (refined, exact)
     assert sb.least_peak(np.zeros((1, 12)), np.ones(1), lim) == np.inf
 
 
@@ -96,11 +99,11 @@ def test_bound_below_the_strap_forces_of_a_run(mac_run):
 
 # README (Design optimization): the bound at the paper's cuff positions and its least over the
 # design space (at the most distal cuffs, the grid's corner)
-@pytest.mark.parametrize("motion, paper_bound, least", [
-    ("default", 1.14, 1.03), pytest.param("subject19", 0.975, 0.884, marks=needs_shared)])
-def test_mac_share_against_the_comfort_limits(motion, paper_bound, least):
+@pytest.mark.parametrize("motion, paper_bound, least, paper_exact, least_exact", [
+    ("default", 1.14, 1.03, 1.230, 1.115), pytest.param("subject19", 0.975, 0.884, 1.036, 0.942, marks=needs_shared)])
+def test_mac_share_against_the_comfort_limits(motion, paper_bound, least, paper_exact, least_exact):
     """On the default motion no cuff position carries MAC's share within the comfort limits; on
-    subject 19 the distal ones could."""
+    subject 19 the paper's cuffs cannot, the distal ones could."""
     design, st, x, exo = _mac_run(motion)
     arms = sb.site_arms(design, st, x)
     M, dMf, dMt = arms
@@ -120,3 +123,7 @@ def test_mac_share_against_the_comfort_limits(motion, paper_bound, least):
     assert grid.min() == grid[0, 0]
     assert grid.min() == pytest.approx(least, abs=0.01)
     assert (grid.min() > 1.0) == (motion == "default")
+    corner = M + (-0.88 - paper[0]) * dMf + (-0.88 - paper[1]) * dMt
+    exact = [sb.peak_bound(Mx, share, range(len(M)), rtol=1e-4) for Mx in (M, corner)]
+    assert exact == pytest.approx([paper_exact, least_exact], abs=0.002)
+    assert exact[0] > 1.0 and (exact[1] > 1.0) == (motion == "default")

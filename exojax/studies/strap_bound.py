@@ -8,7 +8,8 @@ forces give S when M_SH f = S on MAC's six rows, and M_SH depends on the design 
 cuff positions along the segments (``strap_site`` y), affinely. The least peak of |f_k| / limit_k
 over all f with M_SH f = S is a linear program once each ball |f_k| <= s limit_k is replaced by
 an outer polytope (26 tangent planes): its value bounds the true one from below, whatever the
-strap stiffness, damping, link lengths, offsets or actuator sites.
+strap stiffness, damping, link lengths, offsets or actuator sites. Cutting planes (tangent where
+the solution leaves a ball) refine it to the ball's optimum.
 """
 from __future__ import annotations
 
@@ -26,24 +27,41 @@ from exojax.studies.constraints import strap_limits
 
 # unit normals of the 26 planes tangent to the unit ball at the cube's faces, edges and corners
 PLANES = np.array([v / np.linalg.norm(v) for v in itertools.product((-1.0, 0.0, 1.0), repeat=3) if any(v)])
+# the polytope lies within RADIUS of the ball (its farthest vertex, 1.1281; tests/test_strap_bound.py)
+RADIUS = 1.129
 SITE_SEGMENTS = ("femur", "tibia")
 
 
-def least_peak(M, target, limits):
+def least_peak(M, target, limits, rtol=None):
     """Lower bound of min over f of max_k |f_k| / limits_k subject to M f = target.
 
     M (r, 12): torque per strap force component (4 straps x 3); target (r,); limits (4,).
-    inf where no strap forces give the target."""
+    inf where no strap forces give the target. rtol: refine the polytopes with planes tangent
+    where the solution leaves a ball (cutting planes; every polytope still holds its ball) until
+    the solution is within rtol of feasible, so the bound is within rtol of the exact value."""
     n = M.shape[1]
-    rows = np.zeros((4 * len(PLANES), n + 1))
-    for k in range(4):
-        rows[k * len(PLANES):(k + 1) * len(PLANES), 3 * k:3 * k + 3] = PLANES
-        rows[k * len(PLANES):(k + 1) * len(PLANES), -1] = -limits[k]
+    planes = [PLANES] * 4
     cost = np.zeros(n + 1)
     cost[-1] = 1.0
-    res = linprog(cost, A_ub=rows, b_ub=np.zeros(len(rows)), A_eq=np.hstack([M, np.zeros((len(M), 1))]),
-                  b_eq=target, bounds=[(None, None)] * n + [(0.0, None)], method="highs")
-    return res.fun if res.status == 0 else np.inf
+    A_eq = np.hstack([M, np.zeros((len(M), 1))])
+    for _ in range(100):
+        rows = np.zeros((sum(map(len, planes)), n + 1))
+        r = 0
+        for k, P in enumerate(planes):
+            rows[r:r + len(P), 3 * k:3 * k + 3] = P
+            rows[r:r + len(P), -1] = -limits[k]
+            r += len(P)
+        res = linprog(cost, A_ub=rows, b_ub=np.zeros(len(rows)), A_eq=A_eq, b_eq=target,
+                      bounds=[(None, None)] * n + [(0.0, None)], method="highs")
+        if res.status != 0:
+            return np.inf
+        f, s = res.x[:n].reshape(4, 3), res.fun
+        norms = np.linalg.norm(f, axis=1)
+        out = norms > s * limits * (1 + rtol) if rtol is not None else np.zeros(4, bool)
+        if not out.any():
+            return s
+        planes = [np.vstack([P, f[k] / norms[k]]) if out[k] else P for k, P in enumerate(planes)]
+    return s
 
 
 def frame_arms(design, static, inputs):
@@ -71,11 +89,21 @@ def mac_share(tau, strap, M):
     return total[:, list(MAC_SEL)] / 2
 
 
-def peak_bound(M, target, frames, limits=None):
+def peak_bound(M, target, frames, limits=None, rtol=None):
     """Largest least_peak over the frames: no strap forces keep every strap within its limit at
-    that multiple (M (T, 8, 12), target (T, 6))."""
+    that multiple (M (T, 8, 12), target (T, 6)). With rtol, refined only on the frames whose
+    polytope bound times RADIUS could still exceed the largest refined value."""
     lim = np.asarray(strap_limits(limits))
-    return max(least_peak(M[t][list(MAC_SEL)], target[t], lim) for t in frames)
+    one = lambda t, tol=None: least_peak(M[t][list(MAC_SEL)], target[t], lim, tol)  # noqa: E731
+    coarse = {t: one(t) for t in frames}
+    if rtol is None:
+        return max(coarse.values())
+    best = 0.0
+    for t in sorted(coarse, key=coarse.get, reverse=True):
+        if coarse[t] * RADIUS < best:
+            break
+        best = max(best, one(t, rtol))
+    return best
 
 
 def site_grid(arms, sites, target, frames, grid, limits=None):
