@@ -37,8 +37,6 @@ def main():
     p.add_argument("--grid", type=int, default=30, help="cuff positions per segment")
     p.add_argument("--out", type=Path, help="JSON file for the results")
     args = p.parse_args()
-    import jax
-
     from exojax.exo.design import load_design
     from exojax.studies import strap_bound as sb
     from exojax.studies.constraints import strap_limits
@@ -49,42 +47,37 @@ def main():
         warnings.simplefilter("ignore")
         sub = prepare_subject(args.motion, args.grf, args.mass, args.model, design=design)
         study = Study(sub, 0.001)
-        exo = study.run("mac", design)["exo"]
-    st = study.static
-    x = jax.tree_util.tree_map(lambda a: np.asarray(a)[sub.cycle], study.inputs)
-    arms = sb.site_arms(design, st, x)
-    M = arms[0]
-    tau = np.asarray(exo.tau)[:, list(st.hip_knee_rows)]
+        x, exo = sb.mac_run(study, design)
+    arms = sb.site_arms(design, study.static, x)
+    M = arms.M
     strap = np.asarray(exo.strap)
-    share = sb.mac_share(tau, strap, M)
-    given = np.einsum("tij,tj->ti", M, strap.reshape(len(strap), -1))[:, list(sb.MAC_SEL)]
+    share = sb.mac_share(np.asarray(exo.tau)[:, list(study.static.hip_knee_rows)], strap, M)
+    given = sb.strap_torques(M, strap)
     peak = np.linalg.norm(strap, axis=2) / np.asarray(strap_limits())           # (T, 4)
     frames = range(len(M))
     t0 = time.perf_counter()
-    at_design = [sb.peak_bound(M, share, [t]) for t in frames]
-    own = [sb.peak_bound(M, given, [t]) for t in frames]
-    sites = [float(np.asarray(design["strap_site"][s])[1]) for s in sb.SITE_SEGMENTS]
+    at_design = sb.frame_bounds(M, share, frames)
+    own = sb.frame_bounds(M, given, frames)
     ps = DesignSpace.load(["strap_sites"]).params      # one range per segment; the grid spans both
     lo, hi = min(float(q.lower[0]) for q in ps), max(float(q.upper[0]) for q in ps)
     grid = np.linspace(lo, hi, args.grid)
-    binding = [t for t in frames if at_design[t] > 0.6]     # a subset of frames: still a lower bound
-    G = sb.site_grid(arms, sites, share, binding, grid)
+    binding = np.flatnonzero(at_design > 0.6)     # a subset of frames: still a lower bound
+    G = sb.site_grid(arms, share, binding, grid)
     i, j = np.unravel_index(G.argmin(), G.shape)
     # the cone optimum (cutting planes, within 1e-4) at the design's cuffs and at the grid's least
-    best = arms[0] + (grid[i] - sites[0]) * arms[1] + (grid[j] - sites[1]) * arms[2]
-    exact = [sb.peak_bound(Mx, share, frames, rtol=1e-4) for Mx in (M, best)]
+    exact = [sb.peak_bound(Mx, share, frames, rtol=1e-4) for Mx in (M, arms(grid[i], grid[j]))]
     out = {
         "design": str(args.design or "paper"), "frames": len(M),
         "run_peak_over_limit": peak.max(0).round(4).tolist(),
         "run_strap_torque_vs_request_rel": float(np.linalg.norm(given - share) / np.linalg.norm(share)),
-        "bound_at_design_sites": round(max(at_design), 4), "its_frame": int(np.argmax(at_design)),
-        "bound_own_torques": round(max(own), 4),
-        "own_bound_le_run_peak": bool(np.all(np.array(own) <= peak.max(1) * (1 + 1e-7))),
+        "bound_at_design_sites": round(float(at_design.max()), 4), "its_frame": int(np.argmax(at_design)),
+        "bound_own_torques": round(float(own.max()), 4),
+        "own_bound_le_run_peak": bool(np.all(own <= peak.max(1) * (1 + 1e-7))),
         "grid": [round(float(lo), 3), round(float(hi), 3), args.grid], "grid_frames": len(binding),
         "bound_min_over_sites": round(float(G.min()), 4),
         "at_sites": [round(float(grid[i]), 3), round(float(grid[j]), 3)],
         "largest_share_within_limits": round(0.5 / float(G.min()), 4),
-        "exact_at_design_sites": round(exact[0], 4), "exact_at_least_sites": round(exact[1], 4),
+        "exact_at_design_sites": round(float(exact[0]), 4), "exact_at_least_sites": round(float(exact[1]), 4),
         "seconds": round(time.perf_counter() - t0, 1),
     }
     print(json.dumps(out, indent=1))

@@ -6,7 +6,6 @@ import functools
 import itertools
 import warnings
 
-import jax
 import numpy as np
 import pytest
 from scipy.optimize import minimize
@@ -70,29 +69,21 @@ def _mac_run(motion):
                                             None, SUBJECT19 / "Models" / "final.osim")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sub = prepare_subject(*files, design=design)
-        study = Study(sub, 0.001)
-        exo = study.run("mac", design)["exo"]
-    x = jax.tree_util.tree_map(lambda a: np.asarray(a)[sub.cycle], study.inputs)
+        study = Study(prepare_subject(*files, design=design), 0.001)
+        x, exo = sb.mac_run(study, design)
     return design, study.static, x, exo
 
 
-@pytest.fixture
-def mac_run():
-    return _mac_run("default")
-
-
-def test_bound_below_the_strap_forces_of_a_run(mac_run):
+def test_bound_below_the_strap_forces_of_a_run():
     """The run's strap forces are one split giving its own strap torques: the bound for those
     torques cannot exceed their peak over the limits, frame by frame."""
     from exojax.studies.constraints import strap_limits
-    design, st, x, exo = mac_run
+    design, st, x, exo = _mac_run("default")
     M = sb.frame_arms(design, st, x)
     f = np.asarray(exo.strap)
-    given = np.einsum("tij,tj->ti", M, f.reshape(len(f), -1))[:, list(sb.MAC_SEL)]
     peak = (np.linalg.norm(f, axis=2) / np.asarray(strap_limits())).max(1)
     frames = range(0, len(M), 5)
-    bound = np.array([sb.peak_bound(M, given, [t]) for t in frames])
+    bound = sb.frame_bounds(M, sb.strap_torques(M, f), frames)
     assert np.all(bound <= peak[list(frames)] * (1 + 1e-7))
     assert bound.max() > 0.5 * peak.max()      # and it is not vacuous
 
@@ -106,24 +97,21 @@ def test_mac_share_against_the_comfort_limits(motion, paper_bound, least, paper_
     subject 19 the paper's cuffs cannot, the distal ones could."""
     design, st, x, exo = _mac_run(motion)
     arms = sb.site_arms(design, st, x)
-    M, dMf, dMt = arms
-    paper = [float(np.asarray(design["strap_site"][s])[1]) for s in sb.SITE_SEGMENTS]
+    M = arms.M
     # M_SH is affine in the two cuff positions: the slopes reproduce a direct evaluation
     d = copy.deepcopy(design)
     d["strap_site"]["femur"] = np.array([0.0, -0.88, 0.0])
     d["strap_site"]["tibia"] = np.array([0.0, -0.35, 0.0])
     direct = sb.frame_arms(d, st, x)
-    affine = M + (-0.88 - paper[0]) * dMf + (-0.35 - paper[1]) * dMt
-    assert np.abs(direct - affine).max() <= 1e-10 * np.abs(direct).max()
+    assert np.abs(direct - arms(-0.88, -0.35)).max() <= 1e-10 * np.abs(direct).max()
     share = sb.mac_share(np.asarray(exo.tau)[:, list(st.hip_knee_rows)], np.asarray(exo.strap), M)
-    at_paper = np.array([sb.peak_bound(M, share, [t]) for t in range(len(M))])
+    at_paper = sb.frame_bounds(M, share, range(len(M)))
     assert at_paper.max() == pytest.approx(paper_bound, abs=0.01)
     binding = np.flatnonzero(at_paper > 0.6)
-    grid = sb.site_grid(arms, paper, share, binding, [-0.88, -0.59, -0.30])
+    grid = sb.site_grid(arms, share, binding, [-0.88, -0.59, -0.30])
     assert grid.min() == grid[0, 0]
     assert grid.min() == pytest.approx(least, abs=0.01)
     assert (grid.min() > 1.0) == (motion == "default")
-    corner = M + (-0.88 - paper[0]) * dMf + (-0.88 - paper[1]) * dMt
-    exact = [sb.peak_bound(Mx, share, range(len(M)), rtol=1e-4) for Mx in (M, corner)]
+    exact = [sb.peak_bound(Mx, share, range(len(M)), rtol=1e-4) for Mx in (M, arms(-0.88, -0.88))]
     assert exact == pytest.approx([paper_exact, least_exact], abs=0.002)
     assert exact[0] > 1.0 and (exact[1] > 1.0) == (motion == "default")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -70,48 +71,70 @@ def frame_arms(design, static, inputs):
     return np.asarray(jax.jit(jax.vmap(lambda x: human_strap_arms(static, x, sites)))(inputs))
 
 
+class SiteArms(NamedTuple):
+    """M_SH as an affine function of the two cuff positions (strap_site y, femur and tibia)."""
+    M: np.ndarray        # (T, 8, 12) at the cuff positions ``sites``
+    d_femur: np.ndarray  # d M / d femur cuff position
+    d_tibia: np.ndarray
+    sites: tuple         # (femur y, tibia y)
+
+    def __call__(self, femur, tibia):
+        """(T, 8, 12) M_SH with the cuffs at (femur, tibia)."""
+        return self.M + (femur - self.sites[0]) * self.d_femur + (tibia - self.sites[1]) * self.d_tibia
+
+
 def site_arms(design, static, inputs):
-    """M_SH as an affine function of the two cuff positions: (M at the design's, dM/d femur site,
-    dM/d tibia site), each (T, 8, 12)."""
+    """SiteArms of the design at the frames of inputs (three evaluations of M_SH)."""
     M = frame_arms(design, static, inputs)
     slopes = []
     for seg in SITE_SEGMENTS:
         d = copy.deepcopy(design)
         d["strap_site"][seg] = jnp.asarray(d["strap_site"][seg]).at[1].add(0.1)
         slopes.append((frame_arms(d, static, inputs) - M) / 0.1)
-    return M, *slopes
+    return SiteArms(M, *slopes, tuple(float(np.asarray(design["strap_site"][s])[1]) for s in SITE_SEGMENTS))
+
+
+def mac_run(study, design):
+    """A MAC run's cycle: (the Inputs of its frames, numpy, and its StepOut frames)."""
+    sub = study.subject
+    exo = study.run("mac", design)["exo"]
+    return jax.tree_util.tree_map(lambda a: np.asarray(a)[sub.cycle], study.inputs), exo
+
+
+def strap_torques(M, strap):
+    """(T, 6) the human hip/knee torques of strap forces (T, 4, 3) on MAC's rows."""
+    return np.einsum("tij,tj->ti", M, strap.reshape(len(strap), -1))[:, list(MAC_SEL)]
 
 
 def mac_share(tau, strap, M):
     """(T, 6) half of the hip/knee torque total on MAC's rows, T / 2 with T = tau_M + M_SH f, from a
     MAC run's human torques at static.hip_knee_rows (T, 8), strap forces (T, 4, 3) and M_SH."""
-    total = tau + np.einsum("tij,tj->ti", M, strap.reshape(len(strap), -1))
-    return total[:, list(MAC_SEL)] / 2
+    return (tau[:, list(MAC_SEL)] + strap_torques(M, strap)) / 2
+
+
+def frame_bounds(M, target, frames, limits=None, rtol=None):
+    """least_peak at each of the frames (M (T, 8, 12), target (T, 6)): (len(frames),) array."""
+    lim = np.asarray(strap_limits(limits))
+    return np.array([least_peak(M[t][list(MAC_SEL)], target[t], lim, rtol) for t in frames])
 
 
 def peak_bound(M, target, frames, limits=None, rtol=None):
     """Largest least_peak over the frames: no strap forces keep every strap within its limit at
-    that multiple (M (T, 8, 12), target (T, 6)). With rtol, refined only on the frames whose
-    polytope bound times RADIUS could still exceed the largest refined value."""
-    lim = np.asarray(strap_limits(limits))
-    one = lambda t, tol=None: least_peak(M[t][list(MAC_SEL)], target[t], lim, tol)  # noqa: E731
-    coarse = {t: one(t) for t in frames}
+    that multiple. With rtol, refined only on the frames whose polytope bound times RADIUS could
+    still exceed the largest refined value."""
+    frames = list(frames)
+    coarse = frame_bounds(M, target, frames, limits)
     if rtol is None:
-        return max(coarse.values())
+        return coarse.max()
     best = 0.0
-    for t in sorted(coarse, key=coarse.get, reverse=True):
-        if coarse[t] * RADIUS < best:
+    for k in np.argsort(-coarse):
+        if coarse[k] * RADIUS < best:
             break
-        best = max(best, one(t, rtol))
+        best = max(best, frame_bounds(M, target, [frames[k]], limits, rtol)[0])
     return best
 
 
-def site_grid(arms, sites, target, frames, grid, limits=None):
+def site_grid(arms, target, frames, grid, limits=None):
     """peak_bound for every pair of cuff positions (femur, tibia) in grid (values of strap_site y);
-    arms: site_arms' triple at the cuff positions ``sites`` (femur y, tibia y). (n, n) array."""
-    M, dMf, dMt = arms
-    out = np.empty((len(grid), len(grid)))
-    for i, yf in enumerate(grid):
-        for j, yt in enumerate(grid):
-            out[i, j] = peak_bound(M + (yf - sites[0]) * dMf + (yt - sites[1]) * dMt, target, frames, limits)
-    return out
+    arms: SiteArms. (n, n) array."""
+    return np.array([[peak_bound(arms(yf, yt), target, frames, limits) for yt in grid] for yf in grid])
