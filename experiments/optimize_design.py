@@ -1,6 +1,6 @@
 """Design optimization on the default cycle and on subject 19, and each design run on the other motion.
 
-    .venv/bin/python experiments/optimize_design.py --steps 8 --out results/opt_study
+    .venv/bin/python experiments/optimize_design.py --steps 300 --out results/opt_study
 
 Runs ``exojax optimize`` (MAC, the paper's design as start) on both motions, then ``exojax run
 --case mac`` with the paper's design and with each optimized design on both motions, and prints
@@ -38,14 +38,14 @@ def mac(out):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=8)
+    ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--lr", type=float, default=0.1)
     ap.add_argument("--out", type=Path, default=Path("results/opt_study"))
     args = ap.parse_args()
     motions = {k: v for k, v in MOTIONS.items() if k == "default" or S19.is_dir()}
     for m, human in motions.items():
         if not (args.out / m / "design.json").is_file():
-            cli("optimize", *human, "--steps", str(args.steps), "--lr", str(args.lr), "--patience", "100",
+            cli("optimize", *human, "--steps", str(args.steps), "--lr", str(args.lr),
                 "--out", str(args.out / m))
     rows = []
     for m, human in motions.items():

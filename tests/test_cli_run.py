@@ -76,7 +76,10 @@ def test_default_motion_four_cases(tmp_path):
         assert r["peak_knee_jrf_N"] > 0 and r["peak_knee_jrf_right_N"] > 0
         assert r["peak_knee_jrf_N"] == pytest.approx(-knee.data[:, 0].min(), rel=1e-6)
         assert r["peak_knee_jrf_right_N"] == pytest.approx(-knee.data[:, 1].min(), rel=1e-6)
-        assert len(read_table(out / f"{c}_exo.sto").columns) == 12 + 6 + 6
+        exo = read_table(out / f"{c}_exo.sto")
+        assert len(exo.columns) == 12 + 6 + 6 + 12
+        disp = exo.data[:, exo.columns.index("strap_femur_l_lateral_displacement")]
+        assert r["peak_strap_displacement_m"]["femur_l"]["lateral"] == pytest.approx(abs(disp).max(), rel=1e-6)
     md = (out / "table3.md").read_text()
     assert "| mac |" in md and "Paper" in md
     assert len((out / "table3.csv").read_text().splitlines()) == 5

@@ -99,6 +99,7 @@ def test_step_matches_coupled_mujoco_model(setup, step_fn):
             st = design["strap"][name.split("_")[0]]
             f = st["k"] * (R.T @ dp) + st["c"] * (R.T @ (dv - np.cross(Jr @ d.qvel, dp)))   # Eq. 1
             np.testing.assert_allclose(np.asarray(out.strap[j]), f, rtol=1e-7, atol=1e-7 * np.abs(f).max())
+            np.testing.assert_allclose(np.asarray(out.strap_displacement[j]), R.T @ dp, rtol=0, atol=1e-9)
             f_all.append(f)
             M_SE.append(Je[:, nh:].T @ R)
             _apply(m, d, hb, -R @ f, p_h, ext)

@@ -64,6 +64,31 @@ def test_design_space_names_are_design_parameters_and_hold_the_paper_design():
                                    again[name.split(".")[0]][name.split(".")[1]][name.split(".")[2]])
 
 
+def test_learning_rate_drop_keeps_adams_moments():
+    """with_lr changes the learning rate only: the next update is optax's Adam at the new rate
+    from the same moments, and _since_drop finds the rows since the last drop."""
+    import optax
+
+    from exojax.studies.optimize import Settings, _since_drop, make_optimizer, with_lr
+    s = Settings(lr=0.1, clip=1e9)
+    opt = make_optimizer(s)
+    ref = optax.adam(0.1)
+    z = jnp.array([1.0, -2.0, 0.5])
+    state, ref_state = opt.init(z), ref.init(z)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        g = jnp.asarray(rng.normal(size=3))
+        _, state = opt.update(g, state, z)
+        _, ref_state = ref.update(g, ref_state, z)
+    g = jnp.asarray(rng.normal(size=3))
+    u, _ = opt.update(g, with_lr(state, 0.02), z)
+    # Adam at 0.02 from the same moments: 0.2x the update at 0.1
+    u_ref, _ = ref.update(g, ref_state, z)
+    np.testing.assert_allclose(np.asarray(u), 0.2 * np.asarray(u_ref), rtol=1e-12)
+    rows = [[k, 0, 0, 0, 0, 0, 0, lr] for k, lr in enumerate([0.1] * 4 + [0.02] * 3)]
+    assert [r[0] for r in _since_drop(rows)] == [4, 5, 6]
+
+
 # --- bad input: one line, exit 2, nothing touched --------------------------------------------
 
 def _tree(path):
@@ -107,6 +132,11 @@ def test_bad_options(capsys, tmp_path, checkpoint):
     assert "positive" in _bad(capsys, ["--lr", "0"], "--lr", out)
     assert "positive" in _bad(capsys, ["--lr=-1e-3"], "--lr", out)
     assert "positive" in _bad(capsys, ["--steps", "0"], "--steps", out)
+    assert "positive" in _bad(capsys, ["--penalty-weight", "0"], "--penalty-weight", out)
+    assert "positive" in _bad(capsys, ["--temperature", "0"], "--temperature", out)
+    assert ">= 0" in _bad(capsys, ["--objective-reserve=-1"], "--objective-reserve", out)
+    assert ">= 0" in _bad(capsys, ["--lr-drops=-1"], "--lr-drops", out)
+    assert "(0, 1)" in _bad(capsys, ["--lr-factor", "1.5"], "--lr-factor", out)
     assert "unknown controller" in _bad(capsys, ["--controller", "pid"], "--controller", out)
     assert "unknown objective" in _bad(capsys, ["--objective", "speed"], "--objective", out)
     assert "unknown method" in _bad(capsys, ["--recruitment", "fast"], "--recruitment", out)
@@ -223,8 +253,8 @@ def test_written_design_is_what_exojax_run_measures(default_run, default_mac):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "measured: MAC's femur strap force peaks with the knee assist in mid-stance (961 N on the paper's "
-    "design); this test's 8 steps bring it to 896 N (mean true peak of the six muscles +0.4 %), 25 "
-    "steps to 760 N (+2.0 %, 0.480 -> 0.489), and no design of a 1024-design Latin hypercube over the "
+    "design); this test's 8 steps bring it to 896 N (mean true peak of the six muscles +1.5 %), 300 "
+    "steps to 671 N (+0.8 %; the tibia straps 1.12x their limit), and no design of a 1024-design Latin hypercube over the "
     "design space is within the limits, and where MAC's actuators track its request no cuff position "
     "carries its share within them (LP bound >= 1.03x, tests/test_strap_bound.py): the comfort limits "
     "and the 10 % activation target conflict within this design space (see README, Design optimization)"))
@@ -258,23 +288,57 @@ def test_sigkill_then_resume_ends_like_the_uninterrupted_run(default_run, tmp_pa
     np.testing.assert_allclose(v, row, rtol=1e-12)
 
 
+S19_STEPS = 60    # subject 19: the first steps bring the straps within the limits (README)
+S19 = ["--motion", str(SUBJECT19 / "IK" / "run400_ik.mot"), "--grf", str(SUBJECT19 / "ID" / "run400_grf.mot"),
+       "--model", str(SUBJECT19 / "Models" / "final.osim")]
+S19_DESIGN = ROOT / "models" / "designs" / "subject19_mac.json"   # written by exojax optimize (README)
+
+
 @pytest.fixture(scope="module")
 def subject19_mac(tmp_path_factory):
     """exojax optimize on subject 19 (its --model), then exojax run --case mac with the paper's and
     the written design."""
-    human = ["--motion", str(SUBJECT19 / "IK" / "run400_ik.mot"), "--grf", str(SUBJECT19 / "ID" / "run400_grf.mot"),
-             "--model", str(SUBJECT19 / "Models" / "final.osim")]
     tmp = tmp_path_factory.mktemp("s19")
-    r = _cli(_optimize(tmp / "opt", ["--no-compare", *human]))
+    r = _cli(_optimize(tmp / "opt", ["--no-compare", *S19], steps=S19_STEPS))
     _ok(r)
-    return _mac(tmp / "start", None, human), _mac(tmp / "run", tmp / "opt" / "design.json", human)
+    return _mac(tmp / "start", None, S19), _mac(tmp / "run", tmp / "opt" / "design.json", S19)
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+@needs_shared
+def test_stored_subject19_design_meets_the_acceptance_targets(subject19_mac, tmp_path):
+    """models/designs/subject19_mac.json, written by exojax optimize on subject 19 (the default
+    300-step run, then one without the reserve term at a lower temperature and lr; README), run
+    again by exojax run --case mac: the six muscles' mean true peak >= 10 % below the paper
+    design's, none up by more than 0.02, straps within 600 / 500 N, actuators within 4000 N."""
+    _accept(subject19_mac[0], _mac(tmp_path / "stored", S19_DESIGN, S19))
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+@needs_shared
+def test_subject19_written_design_is_within_the_limits(subject19_mac):
+    """README: on subject 19 the written design, run again, keeps every strap within its comfort
+    limit and every actuator within 4000 N, raises no reported muscle's peak by more than 0.02 and
+    lowers their mean true peak by at least 6 % (the 10 % target: the xfail below)."""
+    (a, _), (b, straps) = subject19_mac
+    pa = np.array([a["peak_activation"][m] for m in MUSCLES])
+    pb = np.array([b["peak_activation"][m] for m in MUSCLES])
+    print(f"\nmean true peak {pa.mean():.4f} -> {pb.mean():.4f} ({100 * (pb.mean() / pa.mean() - 1):+.1f} %); "
+          f"rises {dict(zip(MUSCLES, np.round(pb - pa, 4)))}; straps {straps}")
+    for s, v in straps.items():
+        assert v <= LIMITS[s.split("_")[0]], s
+    assert max(b["peak_actuator_force_N"].values()) <= LIMITS["actuator"]
+    assert np.all(pb - pa <= 0.02)
+    assert pb.mean() <= 0.94 * pa.mean()
 
 
 @pytest.mark.slow
 @pytest.mark.shared
 @needs_shared
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "measured with 25 steps (experiments/optimize_design.py, README): mean true peak 0.542 -> 0.528 "
-    "(-2.7 %), femur strap 842 -> 683 N, still above the 600 N comfort limit; lowering it costs assist"))
+    "measured (README): within the limits the mean true peak falls by 7.2 % in this test's 60 steps and "
+    "8.9 % in the default 300; a second run without the reserve term reaches 10.8 % (the stored design above)"))
 def test_subject19_written_design_lowers_mac_peaks(subject19_mac):
     _accept(*subject19_mac)

@@ -16,7 +16,8 @@ from exojax.errors import InputError
 
 
 def add_arguments(p):
-    from exojax.studies.objectives import OBJECTIVES
+    from exojax.studies.constraints import PENALTY_WEIGHT
+    from exojax.studies.objectives import OBJECTIVES, RESERVE_WEIGHT, TEMPERATURE
     from exojax.studies.optimize import CONTROLLERS
     p.add_argument("--controller", default="mac", help=f"controller being designed for ({', '.join(CONTROLLERS)}); default mac")
     p.add_argument("--params", help="parameter families, comma separated (models/design_space.json); default: its default_families")
@@ -24,13 +25,22 @@ def add_arguments(p):
     p.add_argument("--objective", default="peak", help=f"{' | '.join(OBJECTIVES)}: smooth peak activation + reserve torque, or recruitment effort")
     add_recruitment_options(p)
     p.add_argument("--muscles", help="muscles of the peak objective, comma separated (paper groups or MyoLeg names); default the six reported")
-    p.add_argument("--steps", type=int, default=30, help="optimizer steps")
+    p.add_argument("--temperature", type=float, default=TEMPERATURE,
+                   help=f"smooth-max temperature of the peak objective, activation (default {TEMPERATURE:g})")
+    p.add_argument("--objective-reserve", type=float, default=RESERVE_WEIGHT,
+                   help=f"peak objective's weight per Nm^2 of the cycle-mean squared reserve torque (default {RESERVE_WEIGHT:g})")
+    p.add_argument("--steps", type=int, default=300, help="optimizer steps")
     p.add_argument("--lr", type=float, default=0.1, help="Adam learning rate (in the unconstrained variables)")
     p.add_argument("--clip", type=float, default=1.0, help="global gradient-norm clip")
-    p.add_argument("--patience", type=int, default=5, help="stop when the best loss did not improve for this many steps")
+    p.add_argument("--patience", type=int, default=20,
+                   help="a plateau: the best loss did not improve for this many steps (lowers the lr, then stops)")
+    p.add_argument("--lr-drops", type=int, default=2, help="learning-rate drops on a plateau before one stops the run")
+    p.add_argument("--lr-factor", type=float, default=0.2, help="factor of each learning-rate drop")
     p.add_argument("--femur-limit", type=float, default=600.0, help="femur strap comfort limit, N")
     p.add_argument("--tibia-limit", type=float, default=500.0, help="tibia strap comfort limit, N")
     p.add_argument("--actuator-limit", type=float, default=4000.0, help="actuator force limit, N")
+    p.add_argument("--penalty-weight", type=float, default=PENALTY_WEIGHT,
+                   help=f"weight of the squared relative excess over the limits (default {PENALTY_WEIGHT:g})")
     p.add_argument("--muscle-rise-limit", type=float, default=0.01,
                    help="largest rise of a muscle's smooth peak activation over the start design")
     p.add_argument("--out", type=Path, default=Path("results/optimize"), help="output directory")
@@ -50,9 +60,11 @@ def settings_from_args(args):
     motion = {"motion": str(args.motion), "grf": str(args.grf), "mass": args.mass, "model": str(args.model),
               "cutoff": args.cutoff, "dt": args.dt, "lead_in": args.lead_in}
     return Settings(controller=args.controller, families=_split(args.params), objective=args.objective,
-                    **recruitment_options(args), muscles=_split(args.muscles) or REPORTED, steps=args.steps,
-                    lr=args.lr, clip=args.clip, patience=args.patience,
-                    limits=Limits(args.femur_limit, args.tibia_limit, args.actuator_limit, args.muscle_rise_limit),
+                    **recruitment_options(args), muscles=_split(args.muscles) or REPORTED,
+                    temperature=args.temperature, objective_reserve=args.objective_reserve, steps=args.steps,
+                    lr=args.lr, clip=args.clip, patience=args.patience, lr_drops=args.lr_drops, lr_factor=args.lr_factor,
+                    limits=Limits(args.femur_limit, args.tibia_limit, args.actuator_limit, args.muscle_rise_limit,
+                                  args.penalty_weight),
                     motion=motion)
 
 
@@ -121,6 +133,7 @@ def write_outputs(out, study, res, compare=True):
         panels = {"objective": {"objective": h["objective"]},
                   "penalty (device limits, muscle rise)": {"penalty": h["penalty"]},
                   f"gradient norm (clipped at {res.settings.clip:g})": {"|g|": h["grad_norm"]},
+                  "learning rate": {"lr": h["lr"]},
                   "true peak activation": {k: h[f"peak_{k}"] for k in m},
                   "peak strap force (N)": {k[6:-2]: h[k] for k in res.columns
                                            if k.startswith("strap_") and k.endswith("_N")}}

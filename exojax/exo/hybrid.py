@@ -93,6 +93,7 @@ class StepOut(NamedTuple):
     qvel: jnp.ndarray          # (6,)
     qacc: jnp.ndarray          # (6,)
     load_support: jnp.ndarray  # (6,) wrench the exo applies to the human root (F, M about origin)
+    strap_displacement: jnp.ndarray  # (4, 3) human point from exo point, segment frame, from the fit (m)
 
 
 def exo_joint_map(human):
@@ -238,8 +239,8 @@ def fitted_sites(design, static, pose=None, mx=None, sites=None):
 
 
 def strap_terms(design, x, ex, mx, sites, exo_sites):
-    """Strap forces (on exo, segment frame), their world forces, points and Jacobians."""
-    f, Fw, ph, Je = [], [], [], []
+    """Strap forces (on exo, segment frame), their world forces, points, Jacobians and displacements."""
+    f, Fw, ph, Je, d = [], [], [], [], []
     for k, name in enumerate(STRAPS):
         seg = name.split("_")[0]
         kb = LOAD_BODIES.index(name)
@@ -258,7 +259,8 @@ def strap_terms(design, x, ex, mx, sites, exo_sites):
         Fw.append(R @ fk)
         ph.append(p_h)
         Je.append(J)
-    return jnp.stack(f), jnp.stack(Fw), jnp.stack(ph), jnp.stack(Je)
+        d.append(rel)
+    return jnp.stack(f), jnp.stack(Fw), jnp.stack(ph), jnp.stack(Je), jnp.stack(d)
 
 
 def _human_side(static, x, Fw, ph, ls_F, ls_M):
@@ -288,7 +290,7 @@ def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x
     """
     q_e, v_e = state
     ex = exo_kinematics(mx, jnp.concatenate([x.root_qpos, q_e]), jnp.concatenate([x.root_qvel, v_e]))
-    f, Fw, ph, Je = strap_terms(design, x, ex, mx, sites, exo_sites)
+    f, Fw, ph, Je, rel = strap_terms(design, x, ex, mx, sites, exo_sites)
     tau_S = jnp.einsum("kvi,ki->v", Je, Fw)                      # (12,) strap forces on the exo
     M_A = _actuator_arms(mx, ex, acts)
     M_SE = jnp.concatenate([Je[k][6:] @ x.seg_R[k] for k in range(4)], axis=1)   # (6, 12)
@@ -316,7 +318,7 @@ def hybrid_step(design, static, controller, mx, acts, sites, exo_sites, state, x
             FA = FA_prev + lag * (FA - FA_prev)
     a_e, grf, tau, ls = dynamics(FA)
     out = StepOut(tau, grf.force[0], grf.cop[0], grf.free_moment[0], grf.moment[0], grf.residual[0],
-                  f, -Fw, FA, q_e, v_e, a_e, ls)
+                  f, -Fw, FA, q_e, v_e, a_e, ls, rel)
     return out, a_e
 
 

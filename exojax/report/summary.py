@@ -66,6 +66,9 @@ def case_summary(subject, result):
         st, act = np.abs(np.asarray(exo.strap)), np.abs(np.asarray(exo.actuator))
         out["peak_strap_force_N"] = {n: {a: float(st[:, k, i].max()) for i, a in enumerate(AXES)}
                                      for k, n in enumerate(STRAPS)}
+        disp = np.abs(np.asarray(exo.strap_displacement))
+        out["peak_strap_displacement_m"] = {n: {a: float(disp[:, k, i].max()) for i, a in enumerate(AXES)}
+                                            for k, n in enumerate(STRAPS)}
         out["peak_actuator_force_N"] = {n: float(act[:, ACTUATORS.index(n)].max()) for n in
                                         ("pelvis_l", "hip_l", "knee_l", "pelvis_r", "hip_r", "knee_r")}
     if "transient" in result:
@@ -93,8 +96,9 @@ def write_case(out, case, subject, result):
     if exo is not None:
         cols = [f"strap_{n}_{a}" for n in STRAPS for a in AXES] + [f"actuator_{a}" for a in ACTUATORS]
         cols += [f"exo_{j}_{s}" for s in SIDES for j in ("pelvis", "hip", "knee")]
+        cols += [f"strap_{n}_{a}_displacement" for n in STRAPS for a in AXES]
         data = np.concatenate([np.asarray(exo.strap).reshape(len(t), -1), np.asarray(exo.actuator),
-                               np.asarray(exo.q)], axis=1)
+                               np.asarray(exo.q), np.asarray(exo.strap_displacement).reshape(len(t), -1)], axis=1)
         _write_both(out, f"{case}_exo", t, cols, data)
 
 

@@ -39,7 +39,7 @@ def violations(exo, limits=None, actuator_limit=ACTUATOR_LIMIT_N):
 
 # --- penalties for design optimization (exojax optimize) ----------------------------------
 
-PENALTY_WEIGHT = 100.0     # per (relative violation)^2
+PENALTY_WEIGHT = 1e4       # per (relative violation)^2: enforces the limits where a design meets them
 FORCE_TEMPERATURE = 0.005  # smooth max of peak / limit: at most 0.5 % x log(frames) above the true peak
 MUSCLE_RISE = 0.01         # largest rise of a muscle's peak activation over the start design
 RISE_SCALE = 0.1           # activation scale of the muscle-rise penalty

@@ -3,8 +3,9 @@
 optax Adam (after global-norm gradient clipping) on the design space's unconstrained variables
 z (exojax.studies.design_space), one jitted value-and-grad of the whole chain: hybrid
 simulation, controller least squares, muscle recruitment, objective and device-limit
-penalties. Stops after ``steps`` steps or on a plateau (the best loss improved by less than
-``tol`` relative over ``patience`` steps). An orbax checkpoint after every step holds z, the
+penalties. On a plateau (the best loss improved by less than ``tol`` relative over ``patience``
+steps) the learning rate drops by ``lr_factor``, at most ``lr_drops`` times; the next plateau,
+or ``steps`` steps, stops it. An orbax checkpoint after every step holds z, the
 optimizer state, the step, the best design so far and the history, so a killed run resumed
 from it continues exactly (same parameters, same history).
 """
@@ -21,7 +22,7 @@ from exojax.errors import InputError
 from exojax.exo.controllers import CONTROLLERS
 from exojax.studies.constraints import Limits, as_numbers
 from exojax.studies.design_space import DesignSpace
-from exojax.studies.objectives import OBJECTIVES, REPORTED, muscle_columns
+from exojax.studies.objectives import OBJECTIVES, REPORTED, RESERVE_WEIGHT, TEMPERATURE, muscle_columns
 
 CKPT = "ckpt"
 
@@ -38,11 +39,15 @@ class Settings:
     reserve_limit: float | None = None   # limits of the dynamic recruitment (Nm, body weights)
     knee_limit: float | None = None
     muscles: tuple = REPORTED
-    steps: int = 30
+    temperature: float = TEMPERATURE   # smooth-max temperature of the peak objective (activation)
+    objective_reserve: float = RESERVE_WEIGHT   # per Nm^2 of mean squared reserve torque (peak objective)
+    steps: int = 300
     lr: float = 0.1
     clip: float = 1.0          # global gradient-norm clip (in z)
-    patience: int = 5
+    patience: int = 20
     tol: float = 1e-4
+    lr_drops: int = 2          # learning-rate drops on a plateau before it stops the run
+    lr_factor: float = 0.2
     limits: Limits = field(default_factory=Limits)
     motion: dict = field(default_factory=dict)   # what defines the subject and the motion
 
@@ -70,10 +75,20 @@ def check_settings(s, human_muscles=None):
         raise InputError("--clip", f"gradient clip norm must be positive, got {s.clip}")
     if not s.patience > 0:
         raise InputError("--patience", f"patience must be a positive number of steps, got {s.patience}")
+    if not (isinstance(s.lr_drops, int) and s.lr_drops >= 0):
+        raise InputError("--lr-drops", f"number of learning-rate drops must be an integer >= 0, got {s.lr_drops}")
+    if not (np.isfinite(s.lr_factor) and 0 < s.lr_factor < 1):
+        raise InputError("--lr-factor", f"learning-rate factor must be in (0, 1), got {s.lr_factor}")
     for name in ("femur", "tibia", "actuator", "muscle_rise"):
         v = getattr(s.limits, name)
         if v is not None and not (np.isfinite(v) and v > 0):
             raise InputError(f"--{name.replace('_', '-')}-limit", f"limit must be positive, got {v}")
+    if not (np.isfinite(s.temperature) and s.temperature > 0):
+        raise InputError("--temperature", f"smooth-max temperature must be positive, got {s.temperature}")
+    if not (np.isfinite(s.objective_reserve) and s.objective_reserve >= 0):
+        raise InputError("--objective-reserve", f"reserve weight must be >= 0, got {s.objective_reserve}")
+    if not (np.isfinite(s.limits.weight) and s.limits.weight > 0):
+        raise InputError("--penalty-weight", f"penalty weight must be positive, got {s.limits.weight}")
     if human_muscles is not None:
         muscle_columns(human_muscles, s.muscles)
 
@@ -144,7 +159,14 @@ class Checkpoints:
 
 def make_optimizer(s):
     import optax
-    return optax.chain(optax.clip_by_global_norm(s.clip), optax.adam(s.lr))
+    return optax.chain(optax.clip_by_global_norm(s.clip), optax.inject_hyperparams(optax.adam)(learning_rate=s.lr))
+
+
+def with_lr(opt_state, lr):
+    """make_optimizer's state with another learning rate (Adam's moments kept)."""
+    import jax.numpy as jnp
+    clip, adam = opt_state
+    return (clip, adam._replace(hyperparams={**adam.hyperparams, "learning_rate": jnp.asarray(lr)}))
 
 
 @dataclass
@@ -155,14 +177,14 @@ class Result:
     best_step: int
     columns: list
     history: np.ndarray      # (steps, columns)
-    stopped: str             # "steps" | "plateau" | "not finite"
+    stopped: str             # "steps" | "plateau" (after the last lr drop) | "not finite"
     settings: Settings
 
 
 def history_columns(space, muscles):
     from exojax.exo.hybrid import STRAPS
     from exojax.exo.model import ACTUATORS
-    return (["step", "loss", "objective", "penalty", "reserve_Nm2", "effort", "grad_norm"]
+    return (["step", "loss", "objective", "penalty", "reserve_Nm2", "effort", "grad_norm", "lr"]
             + [f"peak_{m}" for m in muscles] + [f"smooth_peak_{m}" for m in muscles]
             + [f"strap_{n}_N" for n in STRAPS] + [f"actuator_{a}_N" for a in ACTUATORS]
             + list(space.labels()))
@@ -173,6 +195,14 @@ def _plateau(losses, patience, tol):
         return False
     best_before = min(losses[:-patience])
     return min(losses[-patience:]) > best_before - tol * abs(best_before)
+
+
+def _since_drop(rows):
+    """The rows evaluated at the current learning rate (history column 7)."""
+    k = len(rows)
+    while k > 0 and rows[k - 1][7] == rows[-1][7]:
+        k -= 1
+    return rows[k:]
 
 
 def optimize(study, settings, space, start_design, out, resume=False, frames=None, show_progress=True):
@@ -195,7 +225,8 @@ def optimize(study, settings, space, start_design, out, resume=False, frames=Non
     else:
         z, opt_state, k0, hist, ref, best, stopped = z0, opt.init(jnp.asarray(z0)), 0, [], None, None, ""
     f = design_objective(study, settings.controller, settings.objective, settings.muscles,
-                         settings.limits, frames=frames, method=settings.recruitment)
+                         settings.limits, frames=frames, temperature=settings.temperature,
+                         reserve_weight=settings.objective_reserve, method=settings.recruitment)
     base = jax.tree_util.tree_map(jnp.asarray, start_design)
     # limits are jit arguments: other limits reuse the compiled gradient (and the compile cache)
     loss = lambda zz, r, lim: f(space.to_design(zz, base), r, lim)
@@ -212,7 +243,8 @@ def optimize(study, settings, space, start_design, out, resume=False, frames=Non
         aux = jax.tree_util.tree_map(np.asarray, aux)
         if ref is None:
             ref = aux["smooth_peak"]        # the start design: its rise penalty is zero either way
-        hist.append(_row(k, value, gn, aux, np.asarray(space.values(z))))
+        lr = float(opt_state[1].hyperparams["learning_rate"])
+        hist.append(_row(k, value, gn, lr, aux, np.asarray(space.values(z))))
         if best is None or value < hist[best[0]][1]:
             best = (k, np.asarray(z))
         if not (np.isfinite(value) and np.isfinite(gn)):
@@ -220,8 +252,12 @@ def optimize(study, settings, space, start_design, out, resume=False, frames=Non
         else:
             updates, opt_state = opt.update(g, opt_state, jnp.asarray(z))
             z = np.asarray(optax.apply_updates(jnp.asarray(z), updates))
-            if _plateau([r[1] for r in hist], settings.patience, settings.tol):
-                stopped = "plateau"
+            if _plateau([r[1] for r in _since_drop(hist)], settings.patience, settings.tol):
+                drops = round(np.log(lr / settings.lr) / np.log(settings.lr_factor))
+                if drops < settings.lr_drops:
+                    opt_state = with_lr(opt_state, lr * settings.lr_factor)
+                else:
+                    stopped = "plateau"
         ckpt.save(k + 1, {"z": z, "opt": opt_state, "step": np.int64(k + 1), "history": np.asarray(hist),
                           "reference": np.asarray(ref), "best_step": np.int64(best[0]), "best_z": best[1],
                           "stopped": np.frombuffer(f"{stopped:<10}".encode(), np.uint8)})
@@ -236,9 +272,9 @@ def optimize(study, settings, space, start_design, out, resume=False, frames=Non
                   stopped or "steps", settings)
 
 
-def _row(k, value, gn, aux, params):
+def _row(k, value, gn, lr, aux, params):
     return ([k, value, float(aux["objective"]), float(aux["penalty"]), float(aux["reserve"]),
-             float(aux["effort"]), gn] + list(aux["true_peak"]) + list(aux["smooth_peak"])
+             float(aux["effort"]), gn, lr] + list(aux["true_peak"]) + list(aux["smooth_peak"])
             + list(aux["peak_strap"]) + list(aux["peak_actuator"]) + list(params))
 
 
