@@ -47,7 +47,7 @@ def test_strap_modes_match_mjx_and_finite_differences(setup, frame, changed):
     @jax.jit
     def tau_s(q, qd):
         ex = exo_kinematics(mx, jnp.concatenate([x.root_qpos, q]), jnp.concatenate([jnp.zeros(6), qd]))
-        _, Fw, _, Je = strap_terms(design, x, ex, mx, sites, exo_sites)
+        _, Fw, _, Je, _ = strap_terms(design, x, ex, mx, sites, exo_sites)
         return jnp.einsum("kvi,ki->v", Je, Fw)[6:], ex.M[6:, 6:]
 
     q, z = x.exo_q, jnp.zeros(6)
