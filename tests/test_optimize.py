@@ -311,8 +311,12 @@ def test_stored_subject19_design_meets_the_acceptance_targets(subject19_mac, tmp
     """models/designs/subject19_mac.json, written by exojax optimize on subject 19 (the default
     300-step run, then one without the reserve term at a lower temperature and lr; README), run
     again by exojax run --case mac: the six muscles' mean true peak >= 10 % below the paper
-    design's, none up by more than 0.02, straps within 600 / 500 N, actuators within 4000 N."""
-    _accept(subject19_mac[0], _mac(tmp_path / "stored", S19_DESIGN, S19))
+    design's (README: -10.8 %), none up by more than 0.02, straps within 600 / 500 N, actuators
+    within 4000 N."""
+    start, stored = subject19_mac[0], _mac(tmp_path / "stored", S19_DESIGN, S19)
+    _accept(start, stored)
+    mean = [np.mean([r[0]["peak_activation"][m] for m in MUSCLES]) for r in (start, stored)]
+    assert mean[1] <= (1 - 0.1075) * mean[0]
 
 
 @pytest.mark.slow
@@ -321,7 +325,7 @@ def test_stored_subject19_design_meets_the_acceptance_targets(subject19_mac, tmp
 def test_subject19_written_design_is_within_the_limits(subject19_mac):
     """README: on subject 19 the written design, run again, keeps every strap within its comfort
     limit and every actuator within 4000 N, raises no reported muscle's peak by more than 0.02 and
-    lowers their mean true peak by at least 6 % (the 10 % target: the xfail below)."""
+    lowers their mean true peak by 7.2 % (README; the 10 % target: the xfail below)."""
     (a, _), (b, straps) = subject19_mac
     pa = np.array([a["peak_activation"][m] for m in MUSCLES])
     pb = np.array([b["peak_activation"][m] for m in MUSCLES])
@@ -331,7 +335,7 @@ def test_subject19_written_design_is_within_the_limits(subject19_mac):
         assert v <= LIMITS[s.split("_")[0]], s
     assert max(b["peak_actuator_force_N"].values()) <= LIMITS["actuator"]
     assert np.all(pb - pa <= 0.02)
-    assert pb.mean() <= 0.94 * pa.mean()
+    assert pb.mean() <= 0.93 * pa.mean()
 
 
 @pytest.mark.slow

@@ -63,17 +63,20 @@ def case_summary(subject, result):
             "peak_knee_jrf_right_N": float(max(0.0, -np.asarray(result["knee_jrf_r"]).min()))}
     exo = result.get("exo")
     if exo is not None:
-        st, act = np.abs(np.asarray(exo.strap)), np.abs(np.asarray(exo.actuator))
-        out["peak_strap_force_N"] = {n: {a: float(st[:, k, i].max()) for i, a in enumerate(AXES)}
-                                     for k, n in enumerate(STRAPS)}
-        disp = np.abs(np.asarray(exo.strap_displacement))
-        out["peak_strap_displacement_m"] = {n: {a: float(disp[:, k, i].max()) for i, a in enumerate(AXES)}
-                                            for k, n in enumerate(STRAPS)}
+        act = np.abs(np.asarray(exo.actuator))
+        out["peak_strap_force_N"] = _strap_axis_peaks(exo.strap)
+        out["peak_strap_displacement_m"] = _strap_axis_peaks(exo.strap_displacement)
         out["peak_actuator_force_N"] = {n: float(act[:, ACTUATORS.index(n)].max()) for n in
                                         ("pelvis_l", "hip_l", "knee_l", "pelvis_r", "hip_r", "knee_r")}
     if "transient" in result:
         out["start_up_transient"] = result["transient"]
     return out
+
+
+def _strap_axis_peaks(x):
+    """{strap: {axis: peak |x|}} of a (T, 4, 3) strap time series."""
+    x = np.abs(np.asarray(x))
+    return {n: {a: float(x[:, k, i].max()) for i, a in enumerate(AXES)} for k, n in enumerate(STRAPS)}
 
 
 def _write_both(out, stem, t, cols, data):

@@ -181,10 +181,14 @@ class Result:
     settings: Settings
 
 
+HISTORY_HEAD = ["step", "loss", "objective", "penalty", "reserve_Nm2", "effort", "grad_norm", "lr"]   # _row's order
+LR = HISTORY_HEAD.index("lr")
+
+
 def history_columns(space, muscles):
     from exojax.exo.hybrid import STRAPS
     from exojax.exo.model import ACTUATORS
-    return (["step", "loss", "objective", "penalty", "reserve_Nm2", "effort", "grad_norm", "lr"]
+    return (list(HISTORY_HEAD)
             + [f"peak_{m}" for m in muscles] + [f"smooth_peak_{m}" for m in muscles]
             + [f"strap_{n}_N" for n in STRAPS] + [f"actuator_{a}_N" for a in ACTUATORS]
             + list(space.labels()))
@@ -198,9 +202,9 @@ def _plateau(losses, patience, tol):
 
 
 def _since_drop(rows):
-    """The rows evaluated at the current learning rate (history column 7)."""
+    """The rows evaluated at the current learning rate."""
     k = len(rows)
-    while k > 0 and rows[k - 1][7] == rows[-1][7]:
+    while k > 0 and rows[k - 1][LR] == rows[-1][LR]:
         k -= 1
     return rows[k:]
 
