@@ -1,6 +1,7 @@
 """Gradient of the optimizer's full objective (simulation, MAC, recruitment, reserve torque,
 device-limit penalties) through the design space's smooth bounds, against central finite
-differences in float64, per parameter family, with the penalties inactive and active."""
+differences in float64, per parameter family, with the penalties inactive, all active, and the
+strap-displacement limit alone."""
 import warnings
 
 import jax
@@ -39,19 +40,20 @@ def problem():
     aux = jax.tree_util.tree_map(np.asarray, aux)
     # active: every limit below the start design's peaks, every muscle above its reference
     on = Limits(0.8 * float(aux["peak_strap"][[0, 2]].max()), 0.8 * float(aux["peak_strap"][[1, 3]].max()),
-                0.8 * float(aux["peak_actuator"].max()), 0.01)
+                0.8 * float(aux["peak_actuator"].max()), 0.01, 0.8 * float(aux["peak_displacement"].max()))
     ref = np.asarray(aux["smooth_peak"]) - 0.03
-    return space, z0, vg, fj, {"inactive": (no_ref, off), "active": (ref, on)}
+    slide = off._replace(displacement=on.displacement)    # the strap-displacement limit alone
+    return space, z0, vg, fj, {"inactive": (no_ref, off), "active": (ref, on), "displacement": (no_ref, slide)}
 
 
-@pytest.mark.parametrize("penalties", ["inactive", "active"])
+@pytest.mark.parametrize("penalties", ["inactive", "active", "displacement"])
 @pytest.mark.parametrize("family", ["strap_stiffness", "strap_damping", "strap_sites", "femur_length",
                                     "lateral_offsets", "actuator_sites"])
 def test_objective_gradient_matches_central_differences(problem, family, penalties):
     space, z0, vg, fj, cases = problem
     ref, limits = cases[penalties]
     (value, aux), g = vg(z0, ref, limits)
-    assert (float(aux["penalty"]) > 0) == (penalties == "active")
+    assert (float(aux["penalty"]) > 0) == (penalties != "inactive")
     sl = space.family_slices()[family]
     # every component of the family on its own, and one random direction in it
     dirs = list(np.eye(space.size)[sl]) + [np.zeros(space.size)]

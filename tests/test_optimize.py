@@ -137,6 +137,8 @@ def test_bad_options(capsys, tmp_path, checkpoint):
     assert ">= 0" in _bad(capsys, ["--objective-reserve=-1"], "--objective-reserve", out)
     assert ">= 0" in _bad(capsys, ["--lr-drops=-1"], "--lr-drops", out)
     assert "(0, 1)" in _bad(capsys, ["--lr-factor", "1.5"], "--lr-factor", out)
+    assert "positive" in _bad(capsys, ["--displacement-limit", "0"], "--displacement-limit", out)
+    assert "positive" in _bad(capsys, ["--femur-limit=-600"], "--femur-limit", out)
     assert "unknown controller" in _bad(capsys, ["--controller", "pid"], "--controller", out)
     assert "unknown objective" in _bad(capsys, ["--objective", "speed"], "--objective", out)
     assert "unknown method" in _bad(capsys, ["--recruitment", "fast"], "--recruitment", out)
@@ -193,18 +195,22 @@ def _optimize(out, extra=(), steps=STEPS):
 
 
 def _mac(out, design=None, extra=()):
-    """exojax run --case mac [--design]: summary.json's mac case and peak strap magnitudes from mac_exo.csv."""
+    """exojax run --case mac [--design]: summary.json's mac case, and from mac_exo.csv the peak
+    magnitudes over time of each strap's force (N) and displacement (m)."""
     r = _cli(["run", "--case", "mac", "--out", str(out), *LEAD_IN, *extra] + (["--design", str(design)] if design else []))
     _ok(r)
     mac = json.loads((out / "summary.json").read_text())["cases"]["mac"]
     exo = np.genfromtxt(out / "mac_exo.csv", delimiter=",", names=True)
-    straps = {s: np.sqrt(sum(exo[f"strap_{s}_{a}"] ** 2 for a in ("fore_aft", "vertical", "lateral"))).max()
-              for s in ("femur_l", "tibia_l", "femur_r", "tibia_r")}
-    return mac, straps
+    straps = ("femur_l", "tibia_l", "femur_r", "tibia_r")
+
+    def peaks(kind):
+        return {s: np.sqrt(sum(exo[f"strap_{s}_{a}{kind}"] ** 2 for a in ("fore_aft", "vertical", "lateral"))).max()
+                for s in straps}
+    return mac, peaks(""), peaks("_displacement")
 
 
 def _accept(start, opt):
-    (a, _), (b, straps) = start, opt
+    (a, *_), (b, straps, _) = start, opt
     pa = np.array([a["peak_activation"][m] for m in MUSCLES])
     pb = np.array([b["peak_activation"][m] for m in MUSCLES])
     print(f"\nmean true peak {pa.mean():.4f} -> {pb.mean():.4f} ({100 * (pb.mean() / pa.mean() - 1):+.1f} %); "
@@ -239,7 +245,7 @@ def test_written_design_is_what_exojax_run_measures(default_run, default_mac):
     out = default_run
     for f in ("design.json", "history.csv", "convergence.png", "compare.md", "compare_activations.png"):
         assert (out / f).is_file(), f
-    (start, _), (opt, straps) = default_mac
+    (start, *_), (opt, straps, slides) = default_mac
     hist = np.genfromtxt(out / "history.csv", delimiter=",", names=True)
     best = hist[np.argmin(hist["loss"])]
     for m in MUSCLES:
@@ -247,7 +253,28 @@ def test_written_design_is_what_exojax_run_measures(default_run, default_mac):
         assert hist[f"peak_{m}"][0] == pytest.approx(start["peak_activation"][m], abs=1e-6)
     for s, v in straps.items():
         assert best[f"strap_{s}_N"] == pytest.approx(v, rel=1e-6)
+        assert best[f"strap_{s}_displacement_m"] == pytest.approx(slides[s], rel=1e-6)
     assert "| mac |" in (out / "compare.md").read_text()
+
+
+SLIDE = 0.11     # m: the paper design's left tibia cuff slides 13.9 cm on the default cycle
+
+
+@pytest.mark.slow
+def test_displacement_limit_holds_when_the_design_is_run_again(default_run, tmp_path):
+    """--displacement-limit 0.11 (the strap force limits raised out of the way, so that only the
+    slide limit and the muscle-rise limit bind): the written design, run again by exojax run, keeps
+    every cuff's peak displacement within 0.11 m, where the paper design and the 8-step run
+    without the limit slide 0.139 and 0.140 m (README: 0.109 m at the best of 30 steps)."""
+    out = tmp_path / "slide"
+    _ok(_cli(_optimize(out, ["--no-compare", "--displacement-limit", str(SLIDE), "--femur-limit", "2000",
+                             "--tibia-limit", "2000"], steps=30)))
+    without = np.genfromtxt(default_run / "history.csv", delimiter=",", names=True)
+    assert without["strap_tibia_l_displacement_m"][[0, -1]].min() > SLIDE
+    _, _, slides = _mac(tmp_path / "run", out / "design.json")
+    print(f"\npeak strap displacements {slides}")
+    for s, v in slides.items():
+        assert v <= SLIDE, s
 
 
 @pytest.mark.slow
@@ -326,7 +353,7 @@ def test_subject19_written_design_is_within_the_limits(subject19_mac):
     """README: on subject 19 the written design, run again, keeps every strap within its comfort
     limit and every actuator within 4000 N, raises no reported muscle's peak by more than 0.02 and
     lowers their mean true peak by 7.2 % (README; the 10 % target: the xfail below)."""
-    (a, _), (b, straps) = subject19_mac
+    (a, *_), (b, straps, _) = subject19_mac
     pa = np.array([a["peak_activation"][m] for m in MUSCLES])
     pb = np.array([b["peak_activation"][m] for m in MUSCLES])
     print(f"\nmean true peak {pa.mean():.4f} -> {pb.mean():.4f} ({100 * (pb.mean() / pa.mean() - 1):+.1f} %); "

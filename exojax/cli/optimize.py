@@ -39,6 +39,8 @@ def add_arguments(p):
     p.add_argument("--femur-limit", type=float, default=600.0, help="femur strap comfort limit, N")
     p.add_argument("--tibia-limit", type=float, default=500.0, help="tibia strap comfort limit, N")
     p.add_argument("--actuator-limit", type=float, default=4000.0, help="actuator force limit, N")
+    p.add_argument("--displacement-limit", type=float,
+                   help="peak strap displacement limit (how far a cuff slides on the limb), m; default none")
     p.add_argument("--penalty-weight", type=float, default=PENALTY_WEIGHT,
                    help=f"weight of the squared relative excess over the limits (default {PENALTY_WEIGHT:g})")
     p.add_argument("--muscle-rise-limit", type=float, default=0.01,
@@ -63,8 +65,9 @@ def settings_from_args(args):
                     **recruitment_options(args), muscles=_split(args.muscles) or REPORTED,
                     temperature=args.temperature, objective_reserve=args.objective_reserve, steps=args.steps,
                     lr=args.lr, clip=args.clip, patience=args.patience, lr_drops=args.lr_drops, lr_factor=args.lr_factor,
-                    limits=Limits(args.femur_limit, args.tibia_limit, args.actuator_limit, args.muscle_rise_limit,
-                                  args.penalty_weight),
+                    limits=Limits(femur=args.femur_limit, tibia=args.tibia_limit, actuator=args.actuator_limit,
+                                  muscle_rise=args.muscle_rise_limit, displacement=args.displacement_limit,
+                                  weight=args.penalty_weight),
                     motion=motion)
 
 
@@ -136,7 +139,9 @@ def write_outputs(out, study, res, compare=True):
                   "learning rate": {"lr": h["lr"]},
                   "true peak activation": {k: h[f"peak_{k}"] for k in m},
                   "peak strap force (N)": {k[6:-2]: h[k] for k in res.columns
-                                           if k.startswith("strap_") and k.endswith("_N")}}
+                                           if k.startswith("strap_") and k.endswith("_N")},
+                  "peak strap displacement (cm)": {k[6:-15]: 100 * h[k] for k in res.columns
+                                                   if k.endswith("_displacement_m")}}
         plot_panels(tmp / "convergence.png", h["step"], panels, "Design optimization", "", ncols=3, xlabel="step")
         if compare:
             _compare(tmp, study, res)

@@ -30,6 +30,11 @@ def peak_forces(exo):
     return strap, actuator
 
 
+def peak_displacements(exo):
+    """Peak strap displacement magnitude (4,), STRAPS order: how far each cuff slides on the limb (m)."""
+    return jnp.max(jnp.linalg.norm(exo.strap_displacement, axis=-1), axis=0)
+
+
 def violations(exo, limits=None, actuator_limit=ACTUATOR_LIMIT_N):
     """Relative excess over each limit, max(0, peak / limit - 1): (4,) straps and (6,) actuators."""
     strap, actuator = peak_forces(exo)
@@ -51,6 +56,7 @@ class Limits(NamedTuple):
     tibia: float | None = COMFORT_LIMITS_N["tibia"]
     actuator: float | None = ACTUATOR_LIMIT_N            # N, peak |actuator force|
     muscle_rise: float | None = MUSCLE_RISE              # activation, over the start design
+    displacement: float | None = None                    # m, peak strap displacement magnitude (off)
     weight: float = PENALTY_WEIGHT
 
 
@@ -60,24 +66,25 @@ def as_numbers(limits):
 
 
 def smooth_peak_forces(exo, limits):
-    """Smooth (log-sum-exp, never below the true) peaks over time of strap force magnitude (4,)
-    and |actuator force| (6,), each relative to its limit (1 = at the limit); differentiable.
-    A limit of None gives zeros."""
+    """Smooth (log-sum-exp, never below the true) peaks over time of strap force magnitude (4,),
+    |actuator force| (6,) and strap displacement magnitude (4,), each relative to its limit
+    (1 = at the limit); differentiable. A limit of None gives zeros."""
     from exojax.muscles.static_optimization import smooth_max
     limits = as_numbers(limits)
     strap_lim = jnp.stack([jnp.asarray(getattr(limits, n.split("_")[0]), float) for n in STRAPS])
-    act_lim = limits.actuator
     mag = jnp.sqrt(jnp.sum(exo.strap ** 2, axis=-1) + 1e-6)                 # (T, 4), N
     strap = smooth_max(mag / strap_lim, FORCE_TEMPERATURE, axis=0)
-    act = smooth_max(jnp.sqrt(exo.actuator ** 2 + 1e-6) / act_lim, FORCE_TEMPERATURE, axis=0)
-    return strap, act
+    act = smooth_max(jnp.sqrt(exo.actuator ** 2 + 1e-6) / limits.actuator, FORCE_TEMPERATURE, axis=0)
+    slide = jnp.sqrt(jnp.sum(exo.strap_displacement ** 2, axis=-1) + 1e-12)   # (T, 4), m
+    slide = smooth_max(slide / limits.displacement, FORCE_TEMPERATURE, axis=0)
+    return strap, act, slide
 
 
 def penalty(exo, limits, smooth_muscle_peak=None, reference=None):
-    """weight x sum of squared relative violations: smooth strap and actuator peaks over their
-    limits, and (with a reference) smooth muscle peaks over reference + muscle_rise."""
-    strap, act = smooth_peak_forces(exo, limits)
-    v = jnp.sum(jnp.maximum(strap - 1.0, 0.0) ** 2) + jnp.sum(jnp.maximum(act - 1.0, 0.0) ** 2)
+    """weight x sum of squared relative violations: smooth strap force, actuator and strap
+    displacement peaks over their limits, and (with a reference) smooth muscle peaks over
+    reference + muscle_rise."""
+    v = sum(jnp.sum(jnp.maximum(p - 1.0, 0.0) ** 2) for p in smooth_peak_forces(exo, limits))
     limits = as_numbers(limits)
     if reference is not None:
         rise = smooth_muscle_peak - (jnp.asarray(reference) + limits.muscle_rise)

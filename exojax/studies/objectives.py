@@ -54,7 +54,8 @@ def design_objective(study, controller, kind="peak", muscles=REPORTED, limits=No
     the start design that the muscle-rise limit is measured from (None or inf: no rise limit).
     frames: track frames of the objective (default the reported cycle); the simulation runs
     from the first frame to frames.stop. method, tendon: muscle_recruitment's. aux: true
-    peaks (m,), smooth peaks, reserve, effort, peak forces, penalty, objective (without penalty).
+    peaks (m,), smooth peaks, reserve, effort, peak forces and strap displacements, penalty,
+    objective (without penalty).
     """
     if kind not in OBJECTIVES:
         raise InputError("--objective", f"unknown objective '{kind}' (choose from {', '.join(OBJECTIVES)})")
@@ -81,7 +82,8 @@ def design_objective(study, controller, kind="peak", muscles=REPORTED, limits=No
         penalty = constraints.penalty(cyc, limits, smooth, reference)
         strap, actuator = constraints.peak_forces(cyc)
         aux = {"true_peak": true_peak, "smooth_peak": smooth, "reserve": reserve, "effort": effort,
-               "objective": value, "penalty": penalty, "peak_strap": strap, "peak_actuator": actuator}
+               "objective": value, "penalty": penalty, "peak_strap": strap, "peak_actuator": actuator,
+               "peak_displacement": constraints.peak_displacements(cyc)}
         return value + penalty, aux
     return f
 

@@ -79,7 +79,7 @@ def check_settings(s, human_muscles=None):
         raise InputError("--lr-drops", f"number of learning-rate drops must be an integer >= 0, got {s.lr_drops}")
     if not (np.isfinite(s.lr_factor) and 0 < s.lr_factor < 1):
         raise InputError("--lr-factor", f"learning-rate factor must be in (0, 1), got {s.lr_factor}")
-    for name in ("femur", "tibia", "actuator", "muscle_rise"):
+    for name in ("femur", "tibia", "actuator", "muscle_rise", "displacement"):
         v = getattr(s.limits, name)
         if v is not None and not (np.isfinite(v) and v > 0):
             raise InputError(f"--{name.replace('_', '-')}-limit", f"limit must be positive, got {v}")
@@ -191,7 +191,7 @@ def history_columns(space, muscles):
     return (list(HISTORY_HEAD)
             + [f"peak_{m}" for m in muscles] + [f"smooth_peak_{m}" for m in muscles]
             + [f"strap_{n}_N" for n in STRAPS] + [f"actuator_{a}_N" for a in ACTUATORS]
-            + list(space.labels()))
+            + [f"strap_{n}_displacement_m" for n in STRAPS] + list(space.labels()))
 
 
 def _plateau(losses, patience, tol):
@@ -279,7 +279,7 @@ def optimize(study, settings, space, start_design, out, resume=False, frames=Non
 def _row(k, value, gn, lr, aux, params):
     return ([k, value, float(aux["objective"]), float(aux["penalty"]), float(aux["reserve"]),
              float(aux["effort"]), gn, lr] + list(aux["true_peak"]) + list(aux["smooth_peak"])
-            + list(aux["peak_strap"]) + list(aux["peak_actuator"]) + list(params))
+            + list(aux["peak_strap"]) + list(aux["peak_actuator"]) + list(aux["peak_displacement"]) + list(params))
 
 
 def write_history(path, columns, rows):
