@@ -45,7 +45,7 @@ def violations(exo, limits=None, actuator_limit=ACTUATOR_LIMIT_N):
 # --- penalties for design optimization (exojax optimize) ----------------------------------
 
 PENALTY_WEIGHT = 1e4       # per (relative violation)^2: enforces the limits where a design meets them
-FORCE_TEMPERATURE = 0.005  # smooth max of peak / limit: at most 0.5 % x log(frames) above the true peak
+LIMIT_TEMPERATURE = 0.005  # smooth max of peak / limit: at most 0.5 % x log(frames) above the true peak
 MUSCLE_RISE = 0.01         # largest rise of a muscle's peak activation over the start design
 RISE_SCALE = 0.1           # activation scale of the muscle-rise penalty
 
@@ -65,7 +65,7 @@ def as_numbers(limits):
     return Limits(*(jnp.inf if v is None else v for v in limits))
 
 
-def smooth_peak_forces(exo, limits):
+def smooth_peaks(exo, limits):
     """Smooth (log-sum-exp, never below the true) peaks over time of strap force magnitude (4,),
     |actuator force| (6,) and strap displacement magnitude (4,), each relative to its limit
     (1 = at the limit); differentiable. A limit of None gives zeros."""
@@ -73,10 +73,10 @@ def smooth_peak_forces(exo, limits):
     limits = as_numbers(limits)
     strap_lim = jnp.stack([jnp.asarray(getattr(limits, n.split("_")[0]), float) for n in STRAPS])
     mag = jnp.sqrt(jnp.sum(exo.strap ** 2, axis=-1) + 1e-6)                 # (T, 4), N
-    strap = smooth_max(mag / strap_lim, FORCE_TEMPERATURE, axis=0)
-    act = smooth_max(jnp.sqrt(exo.actuator ** 2 + 1e-6) / limits.actuator, FORCE_TEMPERATURE, axis=0)
+    strap = smooth_max(mag / strap_lim, LIMIT_TEMPERATURE, axis=0)
+    act = smooth_max(jnp.sqrt(exo.actuator ** 2 + 1e-6) / limits.actuator, LIMIT_TEMPERATURE, axis=0)
     slide = jnp.sqrt(jnp.sum(exo.strap_displacement ** 2, axis=-1) + 1e-12)   # (T, 4), m
-    slide = smooth_max(slide / limits.displacement, FORCE_TEMPERATURE, axis=0)
+    slide = smooth_max(slide / limits.displacement, LIMIT_TEMPERATURE, axis=0)
     return strap, act, slide
 
 
@@ -84,7 +84,7 @@ def penalty(exo, limits, smooth_muscle_peak=None, reference=None):
     """weight x sum of squared relative violations: smooth strap force, actuator and strap
     displacement peaks over their limits, and (with a reference) smooth muscle peaks over
     reference + muscle_rise."""
-    v = sum(jnp.sum(jnp.maximum(p - 1.0, 0.0) ** 2) for p in smooth_peak_forces(exo, limits))
+    v = sum(jnp.sum(jnp.maximum(p - 1.0, 0.0) ** 2) for p in smooth_peaks(exo, limits))
     limits = as_numbers(limits)
     if reference is not None:
         rise = smooth_muscle_peak - (jnp.asarray(reference) + limits.muscle_rise)
