@@ -1,6 +1,7 @@
 """End-to-end `exojax run` (noexo) on the default motion and on the shared subject."""
 import json
 
+import numpy as np
 import pytest
 
 from conftest import SUBJECT19, needs_shared
@@ -43,7 +44,6 @@ def test_subject19_with_measured_grf(tmp_path):
 
 def test_degrees_file_gives_the_same_result(tmp_path):
     """A motion written in degrees (inDegrees=yes) runs to the same torques as in radians."""
-    import numpy as np
     from exojax.human.default_motion import default_motion
     from exojax.io.opensim import is_translational, write_sto
     tab = default_motion(n_cycles=3)
@@ -80,6 +80,10 @@ def test_default_motion_four_cases(tmp_path):
         assert len(exo.columns) == 12 + 6 + 6 + 12
         disp = exo.data[:, exo.columns.index("strap_femur_l_lateral_displacement")]
         assert r["peak_strap_displacement_m"]["femur_l"]["lateral"] == pytest.approx(abs(disp).max(), rel=1e-6)
+        for key, kind in (("peak_strap_force_N", ""), ("peak_strap_displacement_m", "_displacement")):
+            cols = [exo.columns.index(f"strap_tibia_r_{a}{kind}") for a in ("fore_aft", "vertical", "lateral")]
+            mag = np.linalg.norm(exo.data[:, cols], axis=1).max()
+            assert r[key]["tibia_r"]["magnitude"] == pytest.approx(mag, rel=1e-6)
     md = (out / "table3.md").read_text()
     assert "| mac |" in md and "Paper" in md
     assert len((out / "table3.csv").read_text().splitlines()) == 5
@@ -92,7 +96,6 @@ def test_reserve_and_knee_weights_reach_the_recruitment(tmp_path):
     the written activations are the library's at w = 1 with the knee term (not the default cost)."""
     import warnings
 
-    import numpy as np
     from exojax.human.loads import human_loads
     from exojax.human.subject import cycle_part, prepare
     from exojax.muscles.recruitment import muscle_recruitment

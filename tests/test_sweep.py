@@ -69,6 +69,7 @@ def test_table_has_every_design_and_metric(local):
     np.testing.assert_allclose(k, [8e4, 1.6e5, 3.2e5], rtol=1e-12)     # log spacing
     np.testing.assert_allclose(np.unique(t["geometry.femur_length"]), [-0.01, 0.01], rtol=1e-12)
     for col in ("peak_activation.recfem", "peak_knee_jrf_N", "peak_strap_force_N.femur_l.fore_aft",
+                "peak_strap_force_N.femur_l.magnitude", "peak_strap_displacement_m.tibia_l.magnitude",
                 "static_optimization.max_residual_Nm", "comfort_excess.strap.femur_l"):
         assert np.all(np.isfinite(t[col].astype(float))), col
     csv = (out / "sweep.csv").read_text().splitlines()

@@ -74,9 +74,12 @@ def case_summary(subject, result):
 
 
 def _strap_axis_peaks(x):
-    """{strap: {axis: peak |x|}} of a (T, 4, 3) strap time series."""
-    x = np.abs(np.asarray(x))
-    return {n: {a: float(x[:, k, i].max()) for i, a in enumerate(AXES)} for k, n in enumerate(STRAPS)}
+    """{strap: {axis: peak |x|, "magnitude": peak |x| over the axes}} of a (T, 4, 3) strap time
+    series (the magnitude is what exojax optimize's limits bound)."""
+    x = np.asarray(x)
+    mag = np.linalg.norm(x, axis=-1).max(axis=0)
+    return {n: {**{a: float(np.abs(x[:, k, i]).max()) for i, a in enumerate(AXES)}, "magnitude": float(mag[k])}
+            for k, n in enumerate(STRAPS)}
 
 
 def _write_both(out, stem, t, cols, data):

@@ -22,7 +22,7 @@ def derived(table):
     act = [k for k in table if k.startswith("peak_activation.")]
     if act:
         cols["peak_activation_max"] = np.max([table[k] for k in act], axis=0)
-    strap = [k for k in table if k.startswith("peak_strap_magnitude_N.")]
+    strap = [k for k in table if k.startswith("peak_strap_force_N.") and k.endswith(".magnitude")]
     if strap:
         cols["peak_strap_force_max_N"] = np.max([table[k] for k in strap], axis=0)
     return cols

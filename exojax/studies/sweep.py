@@ -100,7 +100,6 @@ class Engine:
 
             def one(design):
                 r = case_result(study, controller, design)
-                r["strap_peak"], _ = constraints.peak_forces(r["exo"])
                 r["strap_excess"], r["actuator_excess"] = constraints.violations(r["exo"])
                 if objective is not None:
                     value, aux = objective(design)
@@ -138,7 +137,7 @@ class Engine:
             # the start-up transient (strap-mode decay, periodicity): host-side, as in Study.run
             r["transient"] = self.study.transient(jax.tree_util.tree_map(lambda a, i=i: a[i], designs), r["exo"])
             row = flatten(summarize(self.subject, r))
-            row.update(limit_columns(r["strap_peak"], r["strap_excess"], r["actuator_excess"]))
+            row.update(limit_columns(r["strap_excess"], r["actuator_excess"]))
             # what `exojax run` refuses as diverged: metrics NaN or meaningless, never comfortable
             row["diverged"] = first_divergence({**r["exo"]._asdict(), "muscle activation":
                                                 r["recruitment"].activation}, r["exo"].q - human_q) is not None
@@ -161,13 +160,12 @@ def case_result(study, controller, design):
     return r
 
 
-def limit_columns(strap_peak, strap, actuator):
-    """Comfort-limit check (exojax.studies.constraints): peak strap force magnitude, and the
-    relative excess of each strap and actuator over its limit (0 = within)."""
+def limit_columns(strap, actuator):
+    """Comfort-limit check (exojax.studies.constraints): the relative excess of each strap and
+    actuator over its limit (0 = within)."""
     from exojax.exo.hybrid import STRAPS
     from exojax.exo.model import ACTUATORS
-    cols = {f"peak_strap_magnitude_N.{s}": float(v) for s, v in zip(STRAPS, np.asarray(strap_peak))}
-    cols.update({f"comfort_excess.strap.{s}": float(v) for s, v in zip(STRAPS, np.asarray(strap))})
+    cols = {f"comfort_excess.strap.{s}": float(v) for s, v in zip(STRAPS, np.asarray(strap))}
     cols.update({f"comfort_excess.actuator.{a}": float(v) for a, v in zip(ACTUATORS, np.asarray(actuator))})
     cols["comfort_ok"] = bool(np.all(np.asarray(strap) <= 0) and np.all(np.asarray(actuator) <= 0))
     return cols
