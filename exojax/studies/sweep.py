@@ -243,8 +243,9 @@ def identity(spec, setup, controllers):
 
 
 # the chunk tables' format: bumped whenever the columns of a row change (2: the diverged
-# column), so a resume never concatenates chunks of two formats
-TABLE_FORMAT = 2
+# column; 3: strap magnitudes in the summary columns), so a resume never concatenates chunks
+# of two formats
+TABLE_FORMAT = 3
 
 
 def check_manifest(out, identity, chunk):
