@@ -319,6 +319,7 @@ S19_STEPS = 60    # subject 19: the first steps bring the straps within the limi
 S19 = ["--motion", str(SUBJECT19 / "IK" / "run400_ik.mot"), "--grf", str(SUBJECT19 / "ID" / "run400_grf.mot"),
        "--model", str(SUBJECT19 / "Models" / "final.osim")]
 S19_DESIGN = ROOT / "models" / "designs" / "subject19_mac.json"   # written by exojax optimize (README)
+S19_SLIDE_DESIGN = ROOT / "models" / "designs" / "subject19_mac_slide6cm.json"   # --displacement-limit 0.06
 
 
 @pytest.fixture(scope="module")
@@ -344,6 +345,28 @@ def test_stored_subject19_design_meets_the_acceptance_targets(subject19_mac, tmp
     _accept(start, stored)
     mean = [np.mean([r[0]["peak_activation"][m] for m in MUSCLES]) for r in (start, stored)]
     assert mean[1] <= (1 - 0.1075) * mean[0]
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+@needs_shared
+def test_stored_subject19_design_within_a_6cm_slide_limit(subject19_mac, tmp_path):
+    """models/designs/subject19_mac_slide6cm.json, written by the default 300-step exojax optimize
+    on subject 19 with --displacement-limit 0.06 (README), run again by exojax run --case mac:
+    every cuff slides at most 6 cm (the paper design: 11.2 cm), straps within 600 / 500 N,
+    actuators within 4000 N, no muscle up by more than 0.02 and the mean true peak of the six
+    muscles 4.5 % or more below the paper design's (README: -4.7 %)."""
+    (a, _, before), (b, straps, slides) = subject19_mac[0], _mac(tmp_path / "slide", S19_SLIDE_DESIGN, S19)
+    pa = np.array([a["peak_activation"][m] for m in MUSCLES])
+    pb = np.array([b["peak_activation"][m] for m in MUSCLES])
+    print(f"\nmean true peak {pa.mean():.4f} -> {pb.mean():.4f}; slides {before} -> {slides}; straps {straps}")
+    assert max(before.values()) > 0.11
+    assert max(slides.values()) <= 0.06
+    for s, v in straps.items():
+        assert v <= LIMITS[s.split("_")[0]], s
+    assert max(b["peak_actuator_force_N"].values()) <= LIMITS["actuator"]
+    assert np.all(pb - pa <= 0.02)
+    assert pb.mean() <= 0.955 * pa.mean()
 
 
 @pytest.mark.slow
