@@ -209,14 +209,16 @@ def _mac(out, design=None, extra=()):
     return mac, peaks(""), peaks("_displacement")
 
 
-def _accept(start, opt):
+def _accept(start, opt, fall=0.1):
+    """#8's targets for opt against start: the six muscles' mean true peak at least `fall` lower,
+    none up by more than 0.02, every strap within its comfort limit, actuators within 4000 N."""
     (a, *_), (b, straps, _) = start, opt
     pa = np.array([a["peak_activation"][m] for m in MUSCLES])
     pb = np.array([b["peak_activation"][m] for m in MUSCLES])
     print(f"\nmean true peak {pa.mean():.4f} -> {pb.mean():.4f} ({100 * (pb.mean() / pa.mean() - 1):+.1f} %); "
           f"per muscle {dict(zip(MUSCLES, np.round(pb - pa, 4)))}; straps {straps}; "
           f"actuators {b['peak_actuator_force_N']}")
-    assert pb.mean() <= 0.9 * pa.mean()
+    assert pb.mean() <= (1 - fall) * pa.mean()
     assert np.all(pb - pa <= 0.02)
     for s, v in straps.items():
         assert v <= LIMITS[s.split("_")[0]], s
@@ -341,10 +343,7 @@ def test_stored_subject19_design_meets_the_acceptance_targets(subject19_mac, tmp
     again by exojax run --case mac: the six muscles' mean true peak >= 10 % below the paper
     design's (README: -10.8 %), none up by more than 0.02, straps within 600 / 500 N, actuators
     within 4000 N."""
-    start, stored = subject19_mac[0], _mac(tmp_path / "stored", S19_DESIGN, S19)
-    _accept(start, stored)
-    mean = [np.mean([r[0]["peak_activation"][m] for m in MUSCLES]) for r in (start, stored)]
-    assert mean[1] <= (1 - 0.1075) * mean[0]
+    _accept(subject19_mac[0], _mac(tmp_path / "stored", S19_DESIGN, S19), fall=0.1075)
 
 
 @pytest.mark.slow
@@ -355,18 +354,12 @@ def test_stored_subject19_design_within_a_6cm_slide_limit(subject19_mac, tmp_pat
     on subject 19 with --displacement-limit 0.06 (README), run again by exojax run --case mac:
     every cuff slides at most 6 cm (the paper design: 11.2 cm), straps within 600 / 500 N,
     actuators within 4000 N, no muscle up by more than 0.02 and the mean true peak of the six
-    muscles 4.5 % or more below the paper design's (README: -4.7 %)."""
-    (a, _, before), (b, straps, slides) = subject19_mac[0], _mac(tmp_path / "slide", S19_SLIDE_DESIGN, S19)
-    pa = np.array([a["peak_activation"][m] for m in MUSCLES])
-    pb = np.array([b["peak_activation"][m] for m in MUSCLES])
-    print(f"\nmean true peak {pa.mean():.4f} -> {pb.mean():.4f}; slides {before} -> {slides}; straps {straps}")
-    assert max(before.values()) > 0.11
-    assert max(slides.values()) <= 0.06
-    for s, v in straps.items():
-        assert v <= LIMITS[s.split("_")[0]], s
-    assert max(b["peak_actuator_force_N"].values()) <= LIMITS["actuator"]
-    assert np.all(pb - pa <= 0.02)
-    assert pb.mean() <= 0.955 * pa.mean()
+    muscles 4.7 % or more below the paper design's (README)."""
+    start, opt = subject19_mac[0], _mac(tmp_path / "slide", S19_SLIDE_DESIGN, S19)
+    print(f"\nslides {start[2]} -> {opt[2]}")
+    assert max(start[2].values()) > 0.11
+    assert max(opt[2].values()) <= 0.06
+    _accept(start, opt, fall=0.047)
 
 
 @pytest.mark.slow
@@ -376,16 +369,7 @@ def test_subject19_written_design_is_within_the_limits(subject19_mac):
     """README: on subject 19 the written design, run again, keeps every strap within its comfort
     limit and every actuator within 4000 N, raises no reported muscle's peak by more than 0.02 and
     lowers their mean true peak by 7.2 % (README; the 10 % target: the xfail below)."""
-    (a, *_), (b, straps, _) = subject19_mac
-    pa = np.array([a["peak_activation"][m] for m in MUSCLES])
-    pb = np.array([b["peak_activation"][m] for m in MUSCLES])
-    print(f"\nmean true peak {pa.mean():.4f} -> {pb.mean():.4f} ({100 * (pb.mean() / pa.mean() - 1):+.1f} %); "
-          f"rises {dict(zip(MUSCLES, np.round(pb - pa, 4)))}; straps {straps}")
-    for s, v in straps.items():
-        assert v <= LIMITS[s.split("_")[0]], s
-    assert max(b["peak_actuator_force_N"].values()) <= LIMITS["actuator"]
-    assert np.all(pb - pa <= 0.02)
-    assert pb.mean() <= 0.93 * pa.mean()
+    _accept(*subject19_mac, fall=0.0715)
 
 
 @pytest.mark.slow
