@@ -346,7 +346,10 @@ def test_design_gradient_through_dynamic_recruitment(tendon, x0, h, point_h):
         d = jax.tree_util.tree_map(lambda x: x, base)
         d["strap"]["femur"]["k"] = d["strap"]["femur"]["k"] * jnp.exp(log_k)
         return f(d)[0]
-    vg = jax.jit(jax.value_and_grad(loss))     # one compile for the derivative and the differences
+    jitted = jax.jit(jax.value_and_grad(loss))
+
+    def vg(x):      # one argument type: one compile for the derivative and the differences
+        return jitted(np.float64(x))
 
     def central(step):
         return (float(vg(x0 + step)[0]) - float(vg(x0 - step)[0])) / (2 * step)
