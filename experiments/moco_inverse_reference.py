@@ -27,9 +27,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from subject19 import DATA, noexo_cycle
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data" / "hamner2013" / "subject19"
 CYCLE = (1.006, 1.676)   # left strike to left strike, run400 (exojax.human.subject.find_cycle)
 MUSCLES = {   # exojax's reported groups (left leg) -> gait2392 names in final.osim
     "bflh": ["bifemlh_l"], "bfsh": ["bifemsh_l"], "glmax": ["glut_max1_l", "glut_max2_l", "glut_max3_l"],
@@ -174,22 +174,14 @@ def analyze(args):
 
 def compare(args):
     """exojax's recruitments on the same cycle against the stored reference (project venv)."""
-    import warnings
-
     import exojax  # noqa: F401
-    from exojax.human.loads import human_loads
-    from exojax.human.subject import cycle_part, prepare
     from exojax.muscles.recruitment import muscle_recruitment
     from exojax.muscles.reserves import reserve_peaks
     from exojax.studies.metrics import PAPER_MUSCLES
     from exojax.studies.objectives import muscle_columns
     from exojax.studies.study import knee_jrf
     ref = json.loads((ROOT / "tests" / "data" / f"moco_inverse_subject19_{args.tendon}.json").read_text())
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sub = prepare(DATA / "IK" / "run400_ik.mot", DATA / "ID" / "run400_grf.mot", None,
-                      DATA / "Models" / "final.osim")
-    grf, tau = cycle_part(sub, human_loads(sub))
+    sub, grf, tau = noexo_cycle()
     t_ref = np.asarray(ref["time"])
     rows = {"MocoInverse": {"saturated": ref["saturated_099"], "of": ref["n_muscles"],
                             "max_reserve_nm": max(ref["reserve_peak_nm"].values()),

@@ -7,17 +7,13 @@ knee JRF (body weights, left and right) for given reserve weights w, knee weight
 Each row is w, K and optionally --reserve-limit RL (Nm) and --knee-limit KL (BW; 'inf': none).
 """
 import argparse
-import warnings
-from pathlib import Path
 
 import numpy as np
+from subject19 import noexo_cycle
 
-from exojax.human.loads import human_loads
-from exojax.human.subject import cycle_part, prepare
 from exojax.muscles.recruitment import muscle_recruitment
 from exojax.studies.study import knee_jrf
 
-S19 = Path(__file__).resolve().parents[2] / "shared" / "data" / "hamner2013" / "subject19"
 ROWS = ["0.3,10,32", "0.3,30,32", "1,30,32", "0.1,100,32"]
 
 
@@ -35,11 +31,7 @@ def main():
     ap.add_argument("--dt", type=float, default=0.002)
     ap.add_argument("--tendon", choices=("compliant", "rigid"), default="compliant")
     args = ap.parse_args()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sub = prepare(S19 / "IK" / "run400_ik.mot", S19 / "ID" / "run400_grf.mot", None,
-                      S19 / "Models" / "final.osim", dt=args.dt)
-    grf, tau = cycle_part(sub, human_loads(sub))
+    sub, grf, tau = noexo_cycle(args.dt)
     print(f"{'w':>6} {'K':>6} {'RL':>6} {'KL':>6} | saturated / max reserve Nm / knee BW left, right")
     for w, K, rl, kl in args.rows:
         so = muscle_recruitment(sub, tau, method="dynamic", tendon=args.tendon, reserve_weight=w, knee_weight=K,

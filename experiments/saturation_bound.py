@@ -17,14 +17,13 @@ from __future__ import annotations
 import argparse
 import json
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
+from subject19 import noexo_cycle
 
 import exojax  # noqa: F401  (x64)
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "hamner2013" / "subject19"
 WEIGHTS = (100.0, 10.0, 1.0, 0.3, 0.1)
 
 
@@ -34,18 +33,12 @@ def main():
     p.add_argument("--reserve", type=float, default=32.0)
     p.add_argument("--out", type=Path, help="JSON file for the results")
     args = p.parse_args()
-    from exojax.human.loads import human_loads
-    from exojax.human.subject import cycle_part, prepare
     from exojax.muscles import bounds
     from exojax.muscles.activation_dynamics import make_mesh
     from exojax.muscles.recruitment import MESH, leg_groups, muscle_recruitment, recruitment_capacity
     from exojax.muscles.reserves import reserve_peaks
     from exojax.studies.study import knee_jrf
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sub = prepare(DATA / "IK" / "run400_ik.mot", DATA / "ID" / "run400_grf.mot", None,
-                      DATA / "Models" / "final.osim", dt=args.dt)
-    grf, tau = cycle_part(sub, human_loads(sub))
+    sub, grf, tau = noexo_cycle(args.dt)
     tau = np.asarray(tau)
     tr, idx, cyc = sub.track, sub.so_coords, sub.cycle
     R, T = tr.moment_arm[cyc][:, idx], np.arange(len(tr.time))[cyc]
