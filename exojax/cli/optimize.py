@@ -125,6 +125,7 @@ def optimize(settings=None, motion=None, grf=None, mass=None, model=None, cutoff
 
 
 def write_outputs(out, study, res, compare=True):
+    from exojax.exo.hybrid import STRAPS
     from exojax.io.outputs import OutputDir, write_json
     from exojax.report.plots import plot_panels
     from exojax.studies.optimize import write_history
@@ -138,10 +139,8 @@ def write_outputs(out, study, res, compare=True):
                   f"gradient norm (clipped at {res.settings.clip:g})": {"|g|": h["grad_norm"]},
                   "learning rate": {"lr": h["lr"]},
                   "true peak activation": {k: h[f"peak_{k}"] for k in m},
-                  "peak strap force (N)": {k[6:-2]: h[k] for k in res.columns
-                                           if k.startswith("strap_") and k.endswith("_N")},
-                  "peak strap displacement (cm)": {k[6:-15]: 100 * h[k] for k in res.columns
-                                                   if k.endswith("_displacement_m")}}
+                  "peak strap force (N)": {n: h[f"strap_{n}_N"] for n in STRAPS},
+                  "peak strap displacement (cm)": {n: 100 * h[f"strap_{n}_displacement_m"] for n in STRAPS}}
         plot_panels(tmp / "convergence.png", h["step"], panels, "Design optimization", "", ncols=3, xlabel="step")
         if compare:
             _compare(tmp, study, res)
