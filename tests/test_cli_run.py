@@ -117,3 +117,17 @@ def test_reserve_and_knee_weights_reach_the_recruitment(tmp_path):
     cols = [written.columns.index(m) for m in sub.human.muscles]
     np.testing.assert_allclose(written.data[:, cols], a[1.0, 10.0], atol=1e-6)
     assert np.abs(a[1.0, 10.0] - a[100.0, 1e-12]).max() > 0.05
+
+
+def test_building_the_human_leaves_no_mujoco_log(tmp_path, monkeypatch, capfd):
+    """myo-sim's empty-prefix warning is dropped without MuJoCo's MUJOCO_LOG.TXT in the user's
+    directory; other MuJoCo warnings still reach stderr, and MuJoCo's handler is restored."""
+    import mujoco
+    from exojax.human.spec import _quiet, compile_spec, myolegs_spec
+    monkeypatch.chdir(tmp_path)
+    assert compile_spec(myolegs_spec()).nu == 80
+    assert list(tmp_path.iterdir()) == []
+    with _quiet():
+        mujoco.get_mju_user_warning()("another warning")
+    assert "MuJoCo warning: another warning" in capfd.readouterr().err
+    assert mujoco.get_mju_user_warning() is None

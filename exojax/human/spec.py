@@ -6,7 +6,7 @@ arms) that both ``model`` (generic subject) and ``scaling`` (subject from an .os
 from __future__ import annotations
 
 import contextlib
-import os
+import sys
 import warnings
 
 import mujoco
@@ -43,20 +43,27 @@ def independent_coordinates():
     return leg_coordinates() + LUMBAR_COORDS + arms
 
 
+EMPTY_PREFIX = "Attaching a spec with an empty prefix"
+
+
+def _mujoco_warning(message):
+    """MuJoCo's warnings while building the human: myo-sim's empty-prefix one dropped, the others on
+    stderr (MuJoCo's own handler would also append them to MUJOCO_LOG.TXT in the working directory)."""
+    if not message.startswith(EMPTY_PREFIX):
+        sys.stderr.write(f"MuJoCo warning: {message}\n")
+
+
 @contextlib.contextmanager
 def _quiet():
-    """Silence MuJoCo's C-level compile warning about attaching with an empty prefix."""
-    fd = os.dup(2)
-    null = os.open(os.devnull, os.O_WRONLY)
+    """Build without myo-sim's empty-prefix warning (and its Python warnings)."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_mujoco_warning)
     try:
-        os.dup2(null, 2)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             yield
     finally:
-        os.dup2(fd, 2)
-        os.close(fd)
-        os.close(null)
+        mujoco.set_mju_user_warning(previous)
 
 
 def myolegs_spec():
