@@ -140,6 +140,12 @@ def test_bad_options(capsys, tmp_path, checkpoint):
     assert "positive" in _bad(capsys, ["--displacement-limit", "0"], "--displacement-limit", out)
     assert "positive" in _bad(capsys, ["--femur-limit=-600"], "--femur-limit", out)
     assert "unknown controller" in _bad(capsys, ["--controller", "pid"], "--controller", out)
+    assert "no names given" in _bad(capsys, ["--muscles", ""], "--muscles", out)
+    assert "no names given" in _bad(capsys, ["--params", " , "], "--params", out)
+    (tmp_path / "file.txt").write_text("x")
+    for bad, problem in (("file.txt", "names an existing file"), ("file.txt/sub", "file.txt is a file")):
+        assert problem in _bad(capsys, ["--out", str(tmp_path / bad)], str(tmp_path / bad), out)
+    assert (tmp_path / "file.txt").read_text() == "x"
     assert "unknown objective" in _bad(capsys, ["--objective", "speed"], "--objective", out)
     assert "unknown method" in _bad(capsys, ["--recruitment", "fast"], "--recruitment", out)
     assert "must be positive" in _bad(capsys, ["--reserve-weight", "0"], "--reserve-weight", out)

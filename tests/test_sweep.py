@@ -55,6 +55,15 @@ def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, args, proble
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("out, problem", [("file.txt", "names an existing file"),
+                                          ("file.txt/sub", "file.txt is a file")])
+def test_out_that_cannot_be_a_directory(tmp_path, capsys, out, problem):
+    (tmp_path / "file.txt").write_text("x")
+    rc, err = run_error(capsys, ["sweep", "--out", str(tmp_path / out), "--grid", "strap.femur.k.0=1e5:2e5:2"])
+    assert rc == 2 and len(err) == 1 and err[0].startswith(f"exojax: error: {tmp_path / out}: "), err
+    assert problem in err[0] and [p.name for p in tmp_path.iterdir()] == ["file.txt"]
+
+
 @pytest.fixture(scope="module")
 def local(tmp_path_factory):
     out = tmp_path_factory.mktemp("local") / "sweep"

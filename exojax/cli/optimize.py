@@ -51,8 +51,15 @@ def add_arguments(p):
     add_lead_in_option(p)
 
 
-def _split(text):
-    return tuple(t.strip() for t in text.split(",") if t.strip()) if text else ()
+def _split(text, option):
+    """Comma-separated names; () where the option is not given (its default), an error where it is
+    given with no name."""
+    if text is None:
+        return ()
+    names = tuple(t.strip() for t in text.split(",") if t.strip())
+    if not names:
+        raise InputError(option, "no names given")
+    return names
 
 
 def settings_from_args(args):
@@ -61,8 +68,8 @@ def settings_from_args(args):
     from exojax.studies.optimize import Settings
     motion = {"motion": str(args.motion), "grf": str(args.grf), "mass": args.mass, "model": str(args.model),
               "cutoff": args.cutoff, "dt": args.dt, "lead_in": args.lead_in}
-    return Settings(controller=args.controller, families=_split(args.params), objective=args.objective,
-                    **recruitment_options(args), muscles=_split(args.muscles) or REPORTED,
+    return Settings(controller=args.controller, families=_split(args.params, "--params"), objective=args.objective,
+                    **recruitment_options(args), muscles=_split(args.muscles, "--muscles") or REPORTED,
                     temperature=args.temperature, objective_reserve=args.objective_reserve, steps=args.steps,
                     lr=args.lr, clip=args.clip, patience=args.patience, lr_drops=args.lr_drops, lr_factor=args.lr_factor,
                     limits=Limits(femur=args.femur_limit, tibia=args.tibia_limit, actuator=args.actuator_limit,
@@ -86,6 +93,7 @@ def optimize(settings=None, motion=None, grf=None, mass=None, model=None, cutoff
     design JSON path (default the paper's). Returns the studies.optimize.Result.
     """
     from exojax.exo.design import load_design
+    from exojax.io.outputs import check_output_dir
     from exojax.progress import progress
     from exojax.studies.design_space import DesignSpace
     from exojax.studies.optimize import (
@@ -105,6 +113,7 @@ def optimize(settings=None, motion=None, grf=None, mass=None, model=None, cutoff
     if mass is not None and not mass > 0:
         raise InputError("--mass", f"subject mass must be positive, got {mass}")
     check_settings(settings)
+    check_output_dir(out)
     ds = DesignSpace.load(settings.families or None, space)
     settings.families = ds.families
     start = load_design(design)

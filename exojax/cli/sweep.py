@@ -51,6 +51,7 @@ def _base_design(path):
 
 
 def main(args):
+    from exojax.io.outputs import check_output_dir
     from exojax.progress import progress
     from exojax.report.summary import case_summary
     from exojax.studies.sweep import Setup, check_manifest, identity, run_sweep
@@ -69,8 +70,7 @@ def main(args):
     base, overrides = _base_design(args.design)
     spec = make_spec(args.grid, args.ranges, args.samples, args.sampling, args.seed, force=args.force,
                      base=base)
-    if args.out.exists() and not args.out.is_dir():
-        raise InputError(args.out, "exists and is not a directory")
+    check_output_dir(args.out)
     setup = Setup(_abs(args.motion), _abs(args.grf), args.mass, _abs(args.model), args.cutoff, args.dt,
                   args.lead_in, not args.no_force_velocity, overrides, args.objective, **recruitment_options(args))
     check_manifest(args.out, identity(spec, setup, controllers), args.chunk)
