@@ -30,8 +30,7 @@ import numpy as np
 from _timing import interleaved, timed
 
 import exojax  # noqa: F401
-
-SECTIONS = ("throughput", "step", "naive", "noexo", "cache", "gradient", "recruitment")
+from exojax.cli.bench import SECTIONS
 
 
 class Report:

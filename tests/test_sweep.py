@@ -46,6 +46,7 @@ def run_error(capsys, argv):
     (["--grid", "strap.femur.k.0=1e5:2e5:2", "--reserve-weight", "0"], "reserve weight must be positive"),
     (["--grid", "strap_sites"], "a design-space family goes with --samples and --ranges"),
     (["--samples", "4", "--ranges", "strap_sites,strap_site.femur.1=-0.8:-0.5"], "'strap_site.femur.1' given twice"),
+    (["--samples", "4", "--ranges", "strap_sites", "--seed", "-1"], "seed must be >= 0, got -1"),
 ])
 def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, args, problem):
     out = tmp_path / "sweep"
@@ -237,9 +238,31 @@ def test_sweep_figures(local, tmp_path):
     assert all(p.stat().st_size > 10_000 for p in paths)
 
 
-def test_bench_bad_batches_one_line(capsys):
-    rc, err = run_error(capsys, ["bench", "--batches", "16,0"])
-    assert rc == 2 and err == ["exojax: error: --batches: batch sizes must be positive, got '16,0'"]
+def test_bench_bad_input_one_line(capsys, tmp_path):
+    (tmp_path / "file.txt").write_text("x")
+    for args, line in (
+            (["--batches", "16,0"], "--batches: batch sizes must be positive, got '16,0'"),
+            (["--sections", "step,speed"], "--sections: unknown section 'speed' (choose from throughput, step, "
+                                           "naive, noexo, cache, gradient, recruitment)"),
+            (["--out", str(tmp_path)], f"{tmp_path}: results file names a directory"),
+            (["--out", str(tmp_path / "file.txt" / "r.md")],
+             f"{tmp_path / 'file.txt' / 'r.md'}: cannot write the results file: {tmp_path / 'file.txt'}: output "
+             "directory names an existing file")):
+        rc, err = run_error(capsys, ["bench"] + args)
+        assert rc == 2 and err == [f"exojax: error: {line}"], err
+    assert [p.name for p in tmp_path.iterdir()] == ["file.txt"]
+
+
+def test_unreachable_ray_address_one_line(tmp_path, capsys):
+    """ray.init retries an address where nothing listens for minutes; exojax says so at once."""
+    pytest.importorskip("ray")
+    out = tmp_path / "sweep"
+    rc, err = run_error(capsys, ["sweep", "--out", str(out), "--grid", "strap.femur.k.0=1e5:2e5:2",
+                                 "--ray-address", "127.0.0.1:1"])
+    err = [e for e in err if e.startswith("exojax: error:")]
+    assert rc == 2 and len(err) == 1 and err[0].startswith(
+        "exojax: error: --ray-address: cannot connect to Ray at '127.0.0.1:1'"), err
+    assert not out.exists()
 
 
 def test_ranges_of_design_space_families():

@@ -8,6 +8,7 @@ from pathlib import Path
 from exojax.errors import InputError
 
 SUITE = Path(__file__).resolve().parents[2] / "benchmarks" / "run_all.py"
+SECTIONS = ("throughput", "step", "naive", "noexo", "cache", "gradient", "recruitment")
 
 
 def add_arguments(p):
@@ -16,7 +17,7 @@ def add_arguments(p):
     p.add_argument("--out", type=Path, help="results file (default benchmarks/RESULTS.md)")
     p.add_argument("--opensim-python", type=Path, help="an interpreter with opensim 4.6, for the OpenSim "
                                                        "comparison (opensim is not an exojax dependency)")
-    p.add_argument("--sections", help="comma-separated subset of the sections (default all)")
+    p.add_argument("--sections", help=f"comma-separated subset of the sections ({', '.join(SECTIONS)}; default all)")
 
 
 def _sizes(text, where):
@@ -29,6 +30,26 @@ def _sizes(text, where):
     return text
 
 
+def _sections(text):
+    names = [v.strip() for v in text.split(",") if v.strip()]
+    unknown = [v for v in names if v not in SECTIONS]
+    if not names or unknown:
+        raise InputError("--sections", f"unknown section '{unknown[0] if unknown else text}' "
+                                       f"(choose from {', '.join(SECTIONS)})")
+    return ",".join(names)
+
+
+def _check_out(path):
+    """The results file: not a directory, in a directory that exists or can be created."""
+    from exojax.io.outputs import check_output_dir
+    if path.is_dir():
+        raise InputError(path, "results file names a directory")
+    try:
+        check_output_dir(path.parent)
+    except InputError as e:
+        raise InputError(path, f"cannot write the results file: {e.source}: {e.problem}") from None
+
+
 def main(args):
     if not SUITE.is_file():
         raise InputError(SUITE, "benchmark suite not found (exojax bench runs from a source checkout)")
@@ -38,13 +59,14 @@ def main(args):
     cmd = [sys.executable, str(SUITE), "--batches", _sizes(args.batches, "--batches"),
            "--so-batches", _sizes(args.so_batches, "--so-batches")]
     if args.out is not None:
+        _check_out(args.out)
         cmd += ["--out", str(args.out.resolve())]
     if args.opensim_python is not None:
         if not args.opensim_python.is_file():
             raise InputError(args.opensim_python, "interpreter not found")
         cmd += ["--opensim-python", str(args.opensim_python)]
     if args.sections is not None:
-        cmd += ["--sections", args.sections]
+        cmd += ["--sections", _sections(args.sections)]
     rc = subprocess.run(cmd, cwd=SUITE.parent, check=False).returncode
     if rc:
         raise RuntimeError(f"benchmarks/run_all.py exited with status {rc}")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -350,6 +351,14 @@ def assemble(out, jobs):
     return {c: table.column(c).to_numpy() for c in table.column_names}
 
 
+def _reachable(address, timeout=5.0):
+    """OSError unless a HOST:PORT address (ray:// or not) takes a TCP connection: ray.init retries
+    an unreachable one for minutes. 'auto' and other forms are left to Ray."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if host and port.isdigit():
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+
+
 def _connect(address):
     try:
         import ray
@@ -357,8 +366,9 @@ def _connect(address):
         raise InputError("--ray-address", "Ray is not installed (pip install 'exojax[ray]')") from None
     if not ray.is_initialized():
         try:
+            _reachable(address)
             ray.init(address=address, log_to_driver=False)
-        except (ConnectionError, ValueError, RuntimeError) as e:
+        except (OSError, ValueError, RuntimeError) as e:
             raise InputError("--ray-address", f"cannot connect to Ray at '{address}' ({e})") from None
     return ray
 

@@ -258,6 +258,8 @@ def make_spec(grid=None, ranges=None, samples=None, sampling="lhs", seed=0, limi
             raise InputError("--ranges", "needs --samples N")
         if samples <= 0:
             raise InputError("--samples", f"count must be positive, got {samples}")
+        if seed < 0:
+            raise InputError("--seed", f"seed must be >= 0, got {seed}")
         if sampling not in SAMPLINGS:
             raise InputError("--sampling", f"unknown sampling '{sampling}' (choose from {', '.join(SAMPLINGS)})")
         params, where = parse_params(ranges, "--ranges", False), "--ranges"
