@@ -340,3 +340,82 @@ def test_fuzz_cli_arguments(path, args):
         assert last.get("--recruitment", "static") in ("static", "dynamic")
         for lim in ("--reserve-limit", "--knee-limit"):     # limits: positive, dynamic only
             assert lim not in last or (0 < float(last[lim]) < math.inf and last.get("--recruitment") == "dynamic")
+
+
+_NUMBER = st.one_of(st.sampled_from(BAD_NUMBERS + ("0", "-1", "1e-9", "0.001", "0.5", "2", "66", "600")),
+                    st.floats().map(repr))
+_HUMAN = st.one_of(
+    st.tuples(st.sampled_from(["--mass", "--dt", "--cutoff", "--lead-in", "--reserve-weight", "--knee-weight"]), _NUMBER),
+    st.tuples(st.sampled_from(["--motion", "--design"]), st.sampled_from(["missing.mot", ".", "file.txt"])),
+    st.tuples(st.just("--out"), st.sampled_from(["out", "file.txt", "file.txt/sub"])),
+)
+_INT = st.sampled_from(["-1", "0", "1", "4", "-5", "1.5", "x", ""])
+# per command: (options with a number, with an integer, with a name and its values, flags; arguments
+# given first, which the drawn ones then override)
+_COMMANDS = {
+    "optimize": (["--lr", "--clip", "--lr-factor", "--femur-limit", "--tibia-limit", "--actuator-limit",
+                  "--displacement-limit", "--penalty-weight", "--muscle-rise-limit", "--temperature",
+                  "--objective-reserve"], ["--steps", "--patience", "--lr-drops"],
+                 {"--params": ["strap_sites", "", "straps", "strap_sites,femur_length"],
+                  "--muscles": ["bfsh", "", "nope"], "--controller": ["mac", "noexo"],
+                  "--objective": ["peak", "max"], "--space": ["file.txt", "missing.json"]},
+                 ["--resume", "--no-compare"], []),
+    "sweep": ([], ["--samples", "--seed", "--chunk"],
+              {"--grid": ["strap.femur.k.0=1e5:2e5:2", "strap.femur.k.0=1e5:2e5:0", "nope=1:2:2", ""],
+               "--ranges": ["strap_sites", "", "strap.femur.k.0=1e5:2e5:log", "all,"],
+               "--sampling": ["lhs", "sobol"], "--controller": ["mac", "pid"], "--objective": ["peak", "max"]},
+              ["--force", "--no-plots"], ["--samples", "4", "--ranges", "strap_sites"]),
+    "render": (["--speed"], ["--snapshots"], {"--case": ["mac", "turbo"]}, ["--no-video", "--gif", "--straps"], []),
+}
+
+
+@pytest.mark.parametrize("command", list(_COMMANDS))
+def test_fuzz_other_commands(path, command):
+    """optimize, sweep and render: every argument vector stops with one clean line, exit status 2 and
+    nothing written, or reaches the subject's preparation with valid human options."""
+    import contextlib
+    import io
+    from unittest import mock
+
+    from exojax.cli import main
+    from exojax.human import subject
+    numbers, ints, names, flags, first = _COMMANDS[command]
+    arg = st.one_of(_HUMAN, st.tuples(st.sampled_from(numbers or ["--mass"]), _NUMBER),
+                    st.tuples(st.sampled_from(ints), _INT),
+                    *[st.tuples(st.just(k), st.sampled_from(v)) for k, v in names.items()],
+                    st.tuples(st.sampled_from(flags)))
+    root = path.parent / f"cli_{command}"
+    root.mkdir(exist_ok=True)
+    (root / "file.txt").write_text("x")
+
+    def prepare(motion, grf, mass, model, cutoff, dt, lead_in=0.0):
+        assert mass is None or (math.isfinite(mass) and mass > 0)
+        assert math.isfinite(cutoff) and cutoff > 0 and 0 < dt <= 0.02
+        assert math.isfinite(lead_in) and lead_in >= 0
+        raise _Reached
+
+    @fuzz(100)
+    @given(st.lists(arg, max_size=5))
+    def check(args):
+        argv = [command] + first + [str(root / a) if a in ("missing.mot", ".", "file.txt", "missing.json", "out", "file.txt/sub")
+                            else a for pair in args for a in pair]
+        if "--out" not in argv:
+            argv += ["--out", str(root / "out")]
+        before = sorted(p.name for p in root.rglob("*"))
+        err = io.StringIO()
+        with mock.patch.object(subject, "prepare", prepare), contextlib.redirect_stderr(err):
+            try:
+                code = main(argv)
+            except _Reached:
+                code = None
+        if code is not None:
+            lines = [ln for ln in err.getvalue().splitlines() if ln.startswith("exojax: error:")]
+            assert code == 2 and len(lines) == 1, (argv, err.getvalue())
+            assert sorted(p.name for p in root.rglob("*")) == before, argv      # nothing written
+        else:   # reached the preparation: the last value of each option was valid
+            last = {a[0]: a[1] for a in args if len(a) == 2}
+            assert last.get("--out", "out") == "out" and "" not in last.values(), argv
+            assert all(math.isfinite(float(last[k])) for k in numbers + ["--mass", "--dt", "--cutoff"]
+                       if k in last), argv
+            assert all(int(last[k]) >= 0 for k in ints if k in last), argv
+    check()
