@@ -278,6 +278,37 @@ def test_fuzz_design_file(path, data):
         assert v.dtype == np.float64 and v.shape == ref[k].shape and np.all(np.isfinite(v)), k
 
 
+def _mutate_space(data, node, depth=0):
+    """The design-space JSON with one node (drawn along a path from the root) replaced or removed."""
+    if depth > 4 or not isinstance(node, (dict, list)) or not node or data.draw(st.integers(0, 3)) == 0:
+        return data.draw(st.one_of(_value, st.dictionaries(st.text(max_size=8), _value, max_size=2),
+                                   st.sampled_from([{}, [], None, "log", [0, 1.5], ["strap_sites"]])))
+    keys = list(node) if isinstance(node, dict) else list(range(len(node)))
+    k = data.draw(st.sampled_from(keys))
+    out = dict(node) if isinstance(node, dict) else list(node)
+    if data.draw(st.integers(0, 5)) == 0:
+        out.pop(k)
+    else:
+        out[k] = _mutate_space(data, node[k], depth + 1)
+    return out
+
+
+@fuzz(150)
+@given(st.data())
+def test_fuzz_design_space_file(path, data):
+    """--space: a mutated models/design_space.json loads into finite bounds, or stops with one
+    clean InputError naming the file."""
+    from exojax.studies.design_space import DEFAULT_PATH, DesignSpace
+    _write(path, json.dumps(_mutate_space(data, json.loads(DEFAULT_PATH.read_text())), allow_nan=True))
+    try:
+        space = DesignSpace.load(None, path)
+    except InputError as e:
+        _clean(e, path)
+        return
+    lo, hi = space._bounds()
+    assert space.size == len(lo) > 0 and np.all(np.isfinite(lo)) and np.all(lo < hi)
+
+
 # ---------------------------------------------------------------- CLI arguments (in-process)
 
 class _Reached(BaseException):

@@ -49,7 +49,12 @@ def _node(design, path, source):
 
 def _param(family, name, spec, log, design, source):
     arr = np.asarray(_node(design, tuple(name.split(".")), source), float)
-    comps = tuple(int(i) for i in spec.get("components", range(arr.size) if arr.ndim else ()))
+    if not isinstance(spec, dict):
+        raise InputError(source, f"{name}: needs an object with 'lower' and 'upper'")
+    comps = spec.get("components", list(range(arr.size)) if arr.ndim else [])
+    if not (isinstance(comps, list) and all(type(i) is int for i in comps)):
+        raise InputError(source, f"{name}: components must be a list of indices")
+    comps = tuple(comps)
     n = max(len(comps), 1)
     if any(not 0 <= i < arr.size for i in comps):
         raise InputError(source, f"{name}: component index out of range for shape {arr.shape}")
@@ -86,10 +91,16 @@ class DesignSpace:
             raise InputError(path, f"cannot read design space ({e.strerror})") from None
         except ValueError as e:
             raise InputError(path, f"not valid JSON ({e})") from None
-        fams = spec.get("families", {})
-        families = list(families) if families else list(spec.get("default_families", fams))
-        if not families:
-            raise InputError("--params", "no parameter family chosen")
+        fams = spec.get("families") if isinstance(spec, dict) else None
+        if not (isinstance(fams, dict) and fams):
+            raise InputError(path, "needs a non-empty 'families' object")
+        for f, fam in fams.items():
+            if not (isinstance(fam, dict) and isinstance(fam.get("params"), dict) and fam["params"]):
+                raise InputError(path, f"{f}: needs a non-empty 'params' object")
+        defaults = spec.get("default_families", list(fams))
+        if not (isinstance(defaults, list) and defaults and all(isinstance(d, str) and d in fams for d in defaults)):
+            raise InputError(path, "default_families must be a non-empty list of its families")
+        families = list(families) if families else defaults
         base, params = default_design(), []
         for f in families:
             if f not in fams:
