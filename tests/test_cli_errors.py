@@ -126,6 +126,10 @@ def test_grf_without_a_complete_cycle(tmp_path, capsys):
     write_sto(g, t, cols, np.stack(data, 1), name="GRF")
     msg = _run(capsys, tmp_path, "--case", "noexo", "--motion", str(m), "--grf", str(g), "--mass", "66")
     assert str(g) in msg and "gait cycle" in msg
+    write_sto(g, t + 100.0, cols, np.stack(data, 1), name="GRF")      # another trial's times
+    msg = _run(capsys, tmp_path, "--case", "noexo", "--motion", str(m), "--grf", str(g), "--mass", "66")
+    assert msg == (f"exojax: error: {g}: its time 100-100.892 s does not overlap the motion's "
+                   f"0-{tab.time[-1]:g} s (another trial?)")
 
 
 def test_five_row_motion(tmp_path, capsys):

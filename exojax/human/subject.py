@@ -76,6 +76,9 @@ def find_cycle(human, table, cutoff_hz, grf=None, lead_in=0.0):
     """(start, end) of a complete left-strike-to-left-strike cycle: the first one that starts at
     least ``lead_in`` s into the motion, else the last one."""
     if grf is not None:
+        if grf.time[-1] <= table.time[0] or grf.time[0] >= table.time[-1]:
+            raise InputError(grf.path, f"its time {grf.time[0]:g}-{grf.time[-1]:g} s does not overlap the motion's "
+                                       f"{table.time[0]:g}-{table.time[-1]:g} s (another trial?)")
         from exojax.signal import foot_strikes_from_grf
         strikes = foot_strikes_from_grf(grf.time, grf.force["l"][:, 1])
         src = grf.path
