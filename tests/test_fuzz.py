@@ -315,6 +315,50 @@ class _Reached(BaseException):
     """Raised by a stand-in prepare(): the arguments passed every check before computing."""
 
 
+def _prepare_stand_in(motion, grf, mass, model, cutoff, dt, lead_in=0.0):
+    """prepare() that checks the human options it is given, then stops the command."""
+    assert mass is None or (math.isfinite(mass) and mass > 0)
+    assert math.isfinite(cutoff) and cutoff > 0 and 0 < dt <= 0.02
+    assert math.isfinite(lead_in) and lead_in >= 0
+    raise _Reached
+
+
+_PATHS = ("missing.mot", ".", "file.txt", "missing.json", "out", "file.txt/sub", "a/b/c")
+
+
+def _cli_root(path, name):
+    root = path.parent / name
+    root.mkdir(exist_ok=True)
+    (root / "file.txt").write_text("x")
+    return root
+
+
+def _argv(root, first, args):
+    """first + the drawn (option, value) pairs, the path values under root, --out root/out unless given."""
+    argv = first + [str(root / a) if a in _PATHS else a for pair in args for a in pair]
+    return argv + ([] if "--out" in argv else ["--out", str(root / "out")])
+
+
+def _call(root, argv):
+    """main(argv) with the stand-in prepare: (exit status, None where it reached the preparation;
+    its error lines; whether the files under root stayed as they were)."""
+    import contextlib
+    import io
+    from unittest import mock
+
+    from exojax.cli import main
+    from exojax.human import subject
+    before = sorted(p.name for p in root.rglob("*"))
+    err = io.StringIO()
+    with mock.patch.object(subject, "prepare", _prepare_stand_in), contextlib.redirect_stderr(err):
+        try:
+            code = main(argv)
+        except _Reached:
+            code = None
+    lines = [ln for ln in err.getvalue().splitlines() if ln.startswith("exojax: error:")]
+    return code, lines, sorted(p.name for p in root.rglob("*")) == before
+
+
 _ARG = st.one_of(
     st.tuples(st.sampled_from(["--mass", "--dt", "--cutoff", "--lead-in", "--reserve-weight", "--knee-weight",
                                "--reserve-limit", "--knee-limit"]),
@@ -335,36 +379,11 @@ _ARG = st.one_of(
 def test_fuzz_cli_arguments(path, args):
     """Every argument vector stops with one clean line and exit status 2 before any computation,
     or reaches the computation with values that are all valid."""
-    import contextlib
-    import io
-    from unittest import mock
-
-    from exojax.cli import main
-    from exojax.human import subject
-    root = path.parent / "cli"
-    root.mkdir(exist_ok=True)
-    (root / "file.txt").write_text("x")
-    argv = ["run"] + [str(root / a) if a in ("missing.mot", ".", "file.txt", "out", "file.txt/sub", "a/b/c")
-                      else a for pair in args for a in pair]
-    if "--out" not in argv:
-        argv += ["--out", str(root / "out")]
-
-    def prepare(motion, grf, mass, model, cutoff, dt, lead_in=0.0):
-        assert mass is None or (math.isfinite(mass) and mass > 0)
-        assert math.isfinite(cutoff) and cutoff > 0 and 0 < dt <= 0.02
-        assert math.isfinite(lead_in) and lead_in >= 0
-        raise _Reached
-    before = sorted(p.name for p in root.rglob("*"))
-    err = io.StringIO()
-    with mock.patch.object(subject, "prepare", prepare), contextlib.redirect_stderr(err):
-        try:
-            code = main(argv)
-        except _Reached:
-            code = None
-    lines = [ln for ln in err.getvalue().splitlines() if ln.startswith("exojax: error:")]
-    assert sorted(p.name for p in root.rglob("*")) == before, argv      # nothing written
+    root = _cli_root(path, "cli")
+    code, lines, untouched = _call(root, _argv(root, ["run"], args))
+    assert untouched, args      # nothing written
     if code is not None:
-        assert code == 2 and len(lines) == 1, (argv, err.getvalue())
+        assert code == 2 and len(lines) == 1, (args, lines)
     else:   # reached the computation: the recruitment options (last given wins) were valid too
         last = {a[0]: a[1] for a in args if len(a) == 2}
         assert float(last.get("--reserve-weight", 100)) > 0 and float(last.get("--knee-weight", 0)) >= 0
@@ -404,49 +423,23 @@ _COMMANDS = {
 def test_fuzz_other_commands(path, command):
     """optimize, sweep and render: every argument vector stops with one clean line, exit status 2 and
     nothing written, or reaches the subject's preparation with valid human options."""
-    import contextlib
-    import io
-    from unittest import mock
-
-    from exojax.cli import main
-    from exojax.human import subject
     numbers, ints, names, flags, first = _COMMANDS[command]
     arg = st.one_of(_HUMAN, st.tuples(st.sampled_from(numbers or ["--mass"]), _NUMBER),
                     st.tuples(st.sampled_from(ints), _INT),
                     *[st.tuples(st.just(k), st.sampled_from(v)) for k, v in names.items()],
                     st.tuples(st.sampled_from(flags)))
-    root = path.parent / f"cli_{command}"
-    root.mkdir(exist_ok=True)
-    (root / "file.txt").write_text("x")
-
-    def prepare(motion, grf, mass, model, cutoff, dt, lead_in=0.0):
-        assert mass is None or (math.isfinite(mass) and mass > 0)
-        assert math.isfinite(cutoff) and cutoff > 0 and 0 < dt <= 0.02
-        assert math.isfinite(lead_in) and lead_in >= 0
-        raise _Reached
+    root = _cli_root(path, f"cli_{command}")
 
     @fuzz(100)
     @given(st.lists(arg, max_size=5))
     def check(args):
-        argv = [command] + first + [str(root / a) if a in ("missing.mot", ".", "file.txt", "missing.json", "out", "file.txt/sub")
-                            else a for pair in args for a in pair]
-        if "--out" not in argv:
-            argv += ["--out", str(root / "out")]
-        before = sorted(p.name for p in root.rglob("*"))
-        err = io.StringIO()
-        with mock.patch.object(subject, "prepare", prepare), contextlib.redirect_stderr(err):
-            try:
-                code = main(argv)
-            except _Reached:
-                code = None
+        code, lines, untouched = _call(root, _argv(root, [command] + first, args))
         if code is not None:
-            lines = [ln for ln in err.getvalue().splitlines() if ln.startswith("exojax: error:")]
-            assert code == 2 and len(lines) == 1, (argv, err.getvalue())
-            assert sorted(p.name for p in root.rglob("*")) == before, argv      # nothing written
+            assert code == 2 and len(lines) == 1 and untouched, (args, lines)
         else:   # reached the preparation: the last value of each option was valid
             last = {a[0]: a[1] for a in args if len(a) == 2}
-            assert last.get("--out", "out") == "out" and "" not in last.values(), argv
+            assert last.get("--out", "out") == "out" and "" not in last.values(), args
             assert all(math.isfinite(float(last[k])) for k in numbers + ["--mass", "--dt", "--cutoff"]
-                       if k in last), argv
-            assert all(int(last[k]) >= 0 for k in ints if k in last), argv
+                       if k in last), args
+            assert all(int(last[k]) >= 0 for k in ints if k in last), args
     check()
