@@ -164,6 +164,23 @@ def test_sigkill_mid_sweep_then_rerun_skips_finished_chunks(local, tmp_path):
             assert list(t[key]) == list(ref), key
 
 
+def test_unreadable_chunk_is_computed_again(local, tmp_path, capsys):
+    out = tmp_path / "sweep"
+    shutil.copytree(local[0], out)
+    damaged = out / "chunks" / "mac-00001.parquet"
+    damaged.write_bytes(damaged.read_bytes()[:100])
+    assert main(SWEEP + ["--out", str(out)]) == 0
+    assert f"exojax: warning: {damaged}: unreadable chunk table" in capsys.readouterr().err
+    run = json.loads((out / "sweep.json").read_text())["runs"][-1]
+    assert run["computed"] == 1 and run["skipped"] == N_CHUNKS - 1
+    t = read(out / "sweep.parquet")
+    for key, ref in local[1].items():
+        if ref.dtype.kind == "f":
+            np.testing.assert_allclose(t[key], ref, rtol=1e-12, err_msg=key)
+        else:
+            assert list(t[key]) == list(ref), key
+
+
 def test_ray_two_workers_equals_local(local, tmp_path):
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)

@@ -10,6 +10,7 @@ import json
 import os
 import socket
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -220,6 +221,20 @@ def chunk_path(out, controller, k):
     return Path(out) / "chunks" / f"{controller}-{k:05d}.parquet"
 
 
+def _finished(path):
+    """A chunk table that is there and readable; an unreadable one (a damaged disk or copy; they are
+    written atomically) is computed again, with a warning."""
+    import pyarrow.parquet as pq
+    if not path.exists():
+        return False
+    try:
+        pq.read_metadata(path)
+        return True
+    except (OSError, ValueError) as e:
+        warnings.warn(f"{path}: unreadable chunk table ({' '.join(str(e).split())[:120]}); computing it again")
+        return False
+
+
 def write_rows(path, rows):
     """Rows (list of flat dicts, same keys) -> Parquet, atomically (temp file + rename)."""
     import pyarrow as pa
@@ -295,7 +310,7 @@ def run_sweep(out, spec, setup, controllers, summarize, chunk=None, ray_address=
         _write_json(out / "sweep.json", {"digest": spec_digest(ident), "chunk": chunk, "table_format": TABLE_FORMAT,
                                          **ident, "n_designs": len(values)})
     jobs = [(c, k) for c in controllers for k in range(-(-len(values) // chunk))]
-    todo = [j for j in jobs if not chunk_path(out, *j).exists()]
+    todo = [j for j in jobs if not _finished(chunk_path(out, *j))]
     stats = {"chunks": len(jobs), "computed": 0, "skipped": len(jobs) - len(todo), "chunk": chunk,
              "designs": len(values) * len(controllers), "designs_computed": 0, "diverged": 0}
 
