@@ -111,6 +111,23 @@ def test_read_motion_wrong_flag(tmp_path):
                        "values look like radians but inDegrees=yes", read_motion)
 
 
+def test_read_motion_of_an_opensim4_states_table(tmp_path):
+    """A Moco solution / StatesTrajectory .sto: coordinate values under their state paths, speeds
+    (here 20 rad/s, which would look like degrees) and other states dropped."""
+    rad = np.array(rows_rad())
+    plain = read_motion(write(tmp_path, motion_text(rad), "plain.mot"))
+    labels = ("time", "/jointset/hip_r/hip_flexion_r/value", "/jointset/hip_r/hip_flexion_r/speed",
+              "/forceset/soleus_r/activation", "/jointset/walker_knee_r/knee_angle_r/value",
+              "/jointset/ground_pelvis/pelvis_tx/value")
+    states = np.column_stack([rad[:, :2], np.full(len(rad), 20.0), np.full(len(rad), 0.3), rad[:, 2:]])
+    t = read_motion(write(tmp_path, motion_text(states, labels=labels), "states.sto"))
+    assert t.columns == plain.columns == ["hip_flexion_r", "knee_angle_r", "pelvis_tx"]
+    np.testing.assert_array_equal(t.data, plain.data)
+    no_values = ("time", "/jointset/hip_r/hip_flexion_r/speed", "/forceset/soleus_r/activation")
+    assert_input_error(write(tmp_path, motion_text(states[:, :3], labels=no_values), "speeds.sto"),
+                       "a states table without coordinate values", read_motion)
+
+
 def test_read_motion_missing_flag(tmp_path):
     rad = np.array(rows_rad())
     text = motion_text(rad).replace("inDegrees=no\n", "")

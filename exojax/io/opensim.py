@@ -143,7 +143,7 @@ def read_motion(path):
     rotational values within +-3.5 (they look like radians). A missing flag is inferred by the same
     rule (degrees if any |value| > 2*pi) with a warning.
     """
-    t = read_table(path)
+    t = _coordinate_values(read_table(path))
     rot = [j for j, c in enumerate(t.columns) if not is_translational(c)]
     peak = float(np.max(np.abs(t.data[:, rot]))) if rot else 0.0
     worst = t.columns[rot[int(np.argmax(np.max(np.abs(t.data[:, rot]), axis=0)))]] if rot else None
@@ -165,6 +165,23 @@ def read_motion(path):
     _check_range(t, rot, MAX_ANGLE, "rad", "not a joint angle")
     _check_range(t, [j for j in range(len(t.columns)) if j not in rot], MAX_TRANSLATION, "m",
                  "wrong units?")
+    return t
+
+
+_STATE_VALUE = re.compile(r"/jointset/[^/]+/([^/]+)/value")
+
+
+def _coordinate_values(t):
+    """An OpenSim 4 states table (Moco solutions, StatesTrajectory; columns such as
+    ``/jointset/hip_r/hip_flexion_r/value``) -> its coordinate values named as in a .mot; speeds
+    and other state columns dropped. A table without state paths is returned as it is."""
+    if not any(c.startswith("/") for c in t.columns):
+        return t
+    keep = [(j, m.group(1)) for j, c in enumerate(t.columns) if (m := _STATE_VALUE.fullmatch(c))]
+    if not keep:
+        raise InputError(t.path, "a states table without coordinate values (no /jointset/<joint>/<coordinate>/value column)")
+    t.data = t.data[:, [j for j, _ in keep]]
+    t.columns = [name for _, name in keep]
     return t
 
 
