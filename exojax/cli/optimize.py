@@ -68,7 +68,8 @@ def settings_from_args(args):
     from exojax.studies.optimize import Settings
     motion = {"motion": str(args.motion), "grf": str(args.grf), "mass": args.mass, "model": str(args.model),
               "cutoff": args.cutoff, "dt": args.dt, "lead_in": args.lead_in}
-    return Settings(controller=args.controller, families=_split(args.params, "--params"), objective=args.objective,
+    return Settings(controller=args.controller, families=_split(args.params, "--params"),
+                    objective=args.objective,
                     **recruitment_options(args), muscles=_split(args.muscles, "--muscles") or REPORTED,
                     temperature=args.temperature, objective_reserve=args.objective_reserve, steps=args.steps,
                     lr=args.lr, clip=args.clip, patience=args.patience, lr_drops=args.lr_drops, lr_factor=args.lr_factor,

@@ -179,7 +179,8 @@ def _coordinate_values(t):
         return t
     keep = [(j, m.group(1)) for j, c in enumerate(t.columns) if (m := _STATE_VALUE.fullmatch(c))]
     if not keep:
-        raise InputError(t.path, "a states table without coordinate values (no /jointset/<joint>/<coordinate>/value column)")
+        raise InputError(t.path, "a states table without coordinate values "
+                                 "(no /jointset/<joint>/<coordinate>/value column)")
     t.data = t.data[:, [j for j, _ in keep]]
     t.columns = [name for _, name in keep]
     return t
