@@ -27,6 +27,15 @@ def read(path):
     return read_table(path)
 
 
+def assert_same_table(t, ref, rtol):
+    """Every column of ref in t: floats to rtol, the others exactly."""
+    for key, r in ref.items():
+        if r.dtype.kind == "f":
+            np.testing.assert_allclose(t[key], r, rtol=rtol, atol=0, err_msg=key)
+        else:
+            assert list(t[key]) == list(r), key
+
+
 def run_error(capsys, argv):
     rc = main(argv)
     err = capsys.readouterr().err.strip().splitlines()
@@ -157,11 +166,7 @@ def test_sigkill_mid_sweep_then_rerun_skips_finished_chunks(local, tmp_path):
     assert runs[0]["skipped"] == len(done)
     assert {p.name: p.stat().st_mtime_ns for p in chunks.glob("*.parquet") if p.name in done} == done
     t = read(out / "sweep.parquet")
-    for key, ref in local[1].items():
-        if ref.dtype.kind == "f":
-            np.testing.assert_allclose(t[key], ref, rtol=1e-12, err_msg=key)
-        else:
-            assert list(t[key]) == list(ref), key
+    assert_same_table(t, local[1], rtol=1e-12)
 
 
 def test_unreadable_chunk_is_computed_again(local, tmp_path, capsys):
@@ -174,11 +179,7 @@ def test_unreadable_chunk_is_computed_again(local, tmp_path, capsys):
     run = json.loads((out / "sweep.json").read_text())["runs"][-1]
     assert run["computed"] == 1 and run["skipped"] == N_CHUNKS - 1
     t = read(out / "sweep.parquet")
-    for key, ref in local[1].items():
-        if ref.dtype.kind == "f":
-            np.testing.assert_allclose(t[key], ref, rtol=1e-12, err_msg=key)
-        else:
-            assert list(t[key]) == list(ref), key
+    assert_same_table(t, local[1], rtol=1e-12)
 
 
 def test_ray_two_workers_equals_local(local, tmp_path):
@@ -190,11 +191,7 @@ def test_ray_two_workers_equals_local(local, tmp_path):
     finally:
         ray.shutdown()
     t = read(out / "sweep.parquet")
-    for key, ref in local[1].items():
-        if ref.dtype.kind == "f":
-            np.testing.assert_allclose(t[key], ref, rtol=1e-9, atol=0, err_msg=key)
-        else:
-            assert list(t[key]) == list(ref), key
+    assert_same_table(t, local[1], rtol=1e-9)
 
 
 def test_resume_with_another_chunk_size_is_refused(local, capsys):
