@@ -37,6 +37,17 @@ def finite(text):
     return v
 
 
+def names(text, option):
+    """A comma-separated list option: () where it is not given (its default), an InputError where
+    it is given with no name."""
+    if text is None:
+        return ()
+    out = tuple(t.strip() for t in text.split(",") if t.strip())
+    if not out:
+        raise InputError(option, "no names given")
+    return out
+
+
 def add_human_options(p):
     """Options that define the human and the motion, shared by every subcommand."""
     p.add_argument("--motion", type=Path, help="OpenSim .mot/.sto coordinates (IK result)")

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from exojax.cli import names
 from exojax.errors import InputError
 
 SUITE = Path(__file__).resolve().parents[2] / "benchmarks" / "run_all.py"
@@ -31,12 +32,11 @@ def _sizes(text, where):
 
 
 def _sections(text):
-    names = [v.strip() for v in text.split(",") if v.strip()]
-    unknown = [v for v in names if v not in SECTIONS]
-    if not names or unknown:
-        raise InputError("--sections", f"unknown section '{unknown[0] if unknown else text}' "
-                                       f"(choose from {', '.join(SECTIONS)})")
-    return ",".join(names)
+    chosen = names(text, "--sections")
+    unknown = [v for v in chosen if v not in SECTIONS]
+    if unknown:
+        raise InputError("--sections", f"unknown section '{unknown[0]}' (choose from {', '.join(SECTIONS)})")
+    return ",".join(chosen)
 
 
 def _check_out(path):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exojax.cli import add_lead_in_option, add_recruitment_options, check_lead_in, recruitment_options
+from exojax.cli import add_lead_in_option, add_recruitment_options, check_lead_in, names, recruitment_options
 from exojax.errors import InputError
 
 
@@ -51,26 +51,15 @@ def add_arguments(p):
     add_lead_in_option(p)
 
 
-def _split(text, option):
-    """Comma-separated names; () where the option is not given (its default), an error where it is
-    given with no name."""
-    if text is None:
-        return ()
-    names = tuple(t.strip() for t in text.split(",") if t.strip())
-    if not names:
-        raise InputError(option, "no names given")
-    return names
-
-
 def settings_from_args(args):
     from exojax.studies.constraints import Limits
     from exojax.studies.objectives import REPORTED
     from exojax.studies.optimize import Settings
     motion = {"motion": str(args.motion), "grf": str(args.grf), "mass": args.mass, "model": str(args.model),
               "cutoff": args.cutoff, "dt": args.dt, "lead_in": args.lead_in}
-    return Settings(controller=args.controller, families=_split(args.params, "--params"),
+    return Settings(controller=args.controller, families=names(args.params, "--params"),
                     objective=args.objective,
-                    **recruitment_options(args), muscles=_split(args.muscles, "--muscles") or REPORTED,
+                    **recruitment_options(args), muscles=names(args.muscles, "--muscles") or REPORTED,
                     temperature=args.temperature, objective_reserve=args.objective_reserve, steps=args.steps,
                     lr=args.lr, clip=args.clip, patience=args.patience, lr_drops=args.lr_drops, lr_factor=args.lr_factor,
                     limits=Limits(femur=args.femur_limit, tibia=args.tibia_limit, actuator=args.actuator_limit,
